@@ -1,0 +1,38 @@
+"""Exception classes raised by agrisort_logs.
+
+Every error the package raises on purpose derives from :class:`AgrisortLogsError`, so a caller (the CLI)
+can catch that one class and print its one-line message.
+"""
+
+__all__ = [
+    "AgrisortLogsError",
+    "DetectionFileError",
+    "EvaluationError",
+    "OutputError",
+    "SequenceError",
+    "UsageError",
+]
+
+
+class AgrisortLogsError(Exception):
+    """Base class of all errors raised on purpose by agrisort_logs."""
+
+
+class EvaluationError(AgrisortLogsError):
+    """Ground truth or tracker results cannot be scored (missing, malformed or inconsistent files)."""
+
+
+class UsageError(AgrisortLogsError):
+    """A command-line flag or argument is wrong."""
+
+
+class SequenceError(AgrisortLogsError):
+    """A MOT-format sequence folder is missing a file or has a malformed one."""
+
+
+class DetectionFileError(AgrisortLogsError):
+    """A detection file (MOT det.txt) cannot be read."""
+
+
+class OutputError(AgrisortLogsError):
+    """An output file cannot be written."""

@@ -1,0 +1,46 @@
+"""AgriSORT, the tracking algorithm: filter, camera motion, association, track life cycle.
+
+The package knows no file format: it takes boxes, scores and optionally the image of each
+frame, and returns the tracks.
+"""
+
+from tracker.agrisort import AgriSORT
+from tracker.association import Assignment, assign, iou_matrix, xywh_to_xyxy, xyxy_to_cxcywh
+from tracker.base import BackfilledBox, Tracker, Tracks
+from tracker.cmc import (
+    CMC_METHODS,
+    CameraMotion,
+    IdentityEstimator,
+    LKEstimator,
+    MotionEstimator,
+    ORBEstimator,
+    make_estimator,
+)
+from tracker.config import PRESETS, TrackerConfig
+from tracker.errors import ConfigError, InputError, TrackerError
+from tracker.kalman import BoxKalmanFilter
+
+__all__ = [
+    "CMC_METHODS",
+    "PRESETS",
+    "AgriSORT",
+    "Assignment",
+    "BackfilledBox",
+    "BoxKalmanFilter",
+    "CameraMotion",
+    "ConfigError",
+    "IdentityEstimator",
+    "InputError",
+    "LKEstimator",
+    "MotionEstimator",
+    "ORBEstimator",
+    "Tracker",
+    "TrackerConfig",
+    "TrackerError",
+    "Tracks",
+    "assign",
+    "iou_matrix",
+    "make_estimator",
+    "xywh_to_xyxy",
+    "xyxy_to_cxcywh",
+]

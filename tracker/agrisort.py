@@ -1,0 +1,300 @@
+"""AgriSORT: motion-only tracking of static, look-alike objects under a moving camera."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tracker.association import assign, iou_matrix, xyxy_to_cxcywh
+from tracker.base import BackfilledBox, Tracker, Tracks
+from tracker.cmc import CameraMotion, MotionEstimator, make_estimator
+from tracker.config import TrackerConfig
+from tracker.errors import InputError
+from tracker.kalman import BoxKalmanFilter
+
+__all__ = ["AgriSORT"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def _cxcywh_to_xyxy(x: FloatArray) -> FloatArray:
+    half = x[:, 2:] / 2
+    return np.concatenate([x[:, :2] - half, x[:, :2] + half], axis=1)
+
+
+def _visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatArray:
+    if size is None or boxes.shape[0] == 0:
+        return np.ones(boxes.shape[0])
+    w, h = size
+    cw = np.clip(np.minimum(boxes[:, 2], w) - np.maximum(boxes[:, 0], 0), 0, None)
+    ch = np.clip(np.minimum(boxes[:, 3], h) - np.maximum(boxes[:, 1], 0), 0, None)
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(area > 0, cw * ch / area, 0.0)
+
+
+class AgriSORT(Tracker):
+    """The AgriSORT tracker.
+
+    One Kalman filter per object on [xc, yc, w, h] with no velocity terms; the camera's
+    frame-to-frame motion carries every track into the new frame; IoU + Hungarian
+    association. IDs, counters and the camera-motion state live on the instance, so
+    several trackers may run side by side in one process.
+
+    Args:
+        config: The options; ``TrackerConfig.preset("default")`` when omitted.
+        estimator: A camera-motion estimator to use instead of the one ``config.cmc`` names.
+
+    Example:
+        >>> tracker = AgriSORT(TrackerConfig.preset("paper", fps=30))
+        >>> tracks = tracker.update(boxes_xyxy, scores, frame)  # doctest: +SKIP
+    """
+
+    def __init__(self, config: TrackerConfig | None = None, estimator: MotionEstimator | None = None) -> None:
+        self.config = config if config is not None else TrackerConfig.preset("default")
+        self.estimator = estimator if estimator is not None else make_estimator(
+            self.config.cmc, self.config.cmc_work_width
+        )
+        self.motion_failures = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track and the previous frame; IDs start at 1 again."""
+        self.estimator.reset()
+        self._kf = BoxKalmanFilter(self.config.sigma_q, self.config.sigma_r)
+        self._key = np.zeros(0, np.int64)
+        self._id = np.zeros(0, np.int64)
+        self._hits = np.zeros(0, np.int64)
+        self._misses = np.zeros(0, np.int64)
+        self._since = np.zeros(0)
+        self._score_sum = np.zeros(0)
+        self._last_score = np.zeros(0)
+        self._history: dict[int, list[tuple[int, FloatArray, float]]] = {}
+        self._next_key = 0
+        self._next_id = 1
+        self._frame_index = 0
+        self._last_time: float | None = None
+        self._last_good = np.eye(3)
+        self._size: tuple[int, int] | None = None
+        self.motion_failures = 0
+
+    @property
+    def track_count(self) -> int:
+        """IDs given out so far (confirmed tracks)."""
+        return self._next_id - 1
+
+    def _motion(
+        self, frame: NDArray[np.uint8] | None, motion: FloatArray | None
+    ) -> tuple[CameraMotion, str]:
+        if motion is not None:
+            m = np.asarray(motion, dtype=np.float64)
+            if m.shape == (2, 3):
+                m = np.vstack([m, [0.0, 0.0, 1.0]])
+            if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+                raise InputError("motion must be a finite 2x3 or 3x3 matrix")
+            if frame is not None:
+                self.estimator.reset()  # the estimator's previous frame is stale now
+            return CameraMotion(m, True, "given"), "given"
+        if frame is None:
+            return CameraMotion.identity("no frame"), "none"
+        est = self.estimator.estimate(frame)
+        if est.ok:
+            self._last_good = est.matrix
+            return est, "estimate"
+        if est.reason != "first frame":
+            self.motion_failures += 1
+        if self.config.cmc_fallback == "last" and est.reason != "first frame":
+            return CameraMotion(self._last_good, False, est.reason, 0), "fallback-last"
+        return est, "fallback-identity"
+
+    def _dt(self, timestamp: float | None) -> float:
+        dt = 1.0 / self.config.fps
+        if timestamp is not None:
+            if self._last_time is not None and timestamp > self._last_time:
+                dt = timestamp - self._last_time
+            self._last_time = timestamp
+        return dt
+
+    def update(
+        self,
+        boxes: FloatArray,
+        scores: FloatArray,
+        frame: NDArray[np.uint8] | None = None,
+        *,
+        timestamp: float | None = None,
+        motion: FloatArray | None = None,
+        image_size: tuple[int, int] | None = None,
+    ) -> Tracks:
+        """Advance by one frame.
+
+        Args:
+            boxes: (N, 4) detections [x1, y1, x2, y2] in pixels (N may be 0).
+            scores: (N,) detection scores.
+            frame: The image (BGR or grey uint8) for camera-motion estimation; optional.
+            timestamp: The frame's time in seconds; dt comes from consecutive stamps
+                (1 / fps without them).
+            motion: A known previous->current 3x3 (or 2x3) transform, used instead of estimating.
+            image_size: (width, height) when no frame is given, for clipping and visibility.
+
+        Returns:
+            The tracks reported in this frame.
+        """
+        cfg = self.config
+        det_boxes = np.asarray(boxes, dtype=np.float64)
+        det_scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+        if det_boxes.size == 0:
+            det_boxes = det_boxes.reshape(0, 4)
+        if det_boxes.ndim != 2 or det_boxes.shape[1] != 4 or det_boxes.shape[0] != det_scores.shape[0]:
+            raise InputError(
+                f"boxes must be (N, 4) with N scores, got boxes {det_boxes.shape} and scores {det_scores.shape}"
+            )
+        if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
+            raise InputError("boxes and scores must be finite numbers")
+        if frame is not None:
+            self._size = (int(frame.shape[1]), int(frame.shape[0]))
+        elif image_size is not None:
+            self._size = (int(image_size[0]), int(image_size[1]))
+        dt = self._dt(timestamp)
+        cam, source = self._motion(frame, motion)
+        frame_index = self._frame_index
+        self._frame_index += 1
+
+        kf = self._kf
+        kf.predict(cam.matrix, dt, cfg.predict_size)
+
+        valid = (det_scores >= cfg.min_score) & np.all(det_boxes[:, 2:] > det_boxes[:, :2], axis=1)
+        det_idx = np.flatnonzero(valid)
+        d_boxes, d_scores = det_boxes[det_idx], det_scores[det_idx]
+        n_tracks, n_dets = len(kf), len(det_idx)
+
+        t_boxes = _cxcywh_to_xyxy(kf.x)
+        visible = _visible_fraction(t_boxes, self._size)
+        confirmed = self._id > 0
+        active = (~confirmed) | ((self._since <= cfg.max_coast_s) & (visible >= cfg.min_visible))
+        match_det = np.full(n_tracks, -1, np.intp)
+        det_free = np.ones(n_dets, bool)
+        high = d_scores >= cfg.high_score if cfg.low_score_pass else np.ones(n_dets, bool)
+
+        def run_pass(tracks: IntArray, dets: IntArray, gate: float) -> IntArray:
+            if len(tracks) == 0 or len(dets) == 0:
+                return np.zeros(0, np.intp)
+            res = assign(iou_matrix(t_boxes[tracks], d_boxes[dets]), gate)
+            match_det[tracks[res.rows]] = dets[res.cols]
+            det_free[dets[res.cols]] = False
+            return tracks[res.rows]
+
+        first = run_pass(np.flatnonzero(active), np.flatnonzero(high), cfg.iou_threshold)
+        if cfg.refine_motion:
+            reliable = first[confirmed[first] & (self._misses[first] == 0)]
+            if len(reliable) >= 3:
+                residual = np.median(xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0)
+                rest = np.flatnonzero(match_det < 0)
+                kf.shift(rest, residual)
+                t_boxes[rest] = _cxcywh_to_xyxy(kf.x[rest])
+        if cfg.low_score_pass:
+            run_pass(np.flatnonzero(active & confirmed & (match_det < 0)), np.flatnonzero(det_free & ~high),
+                     cfg.low_iou_threshold)
+        if cfg.world_memory:
+            run_pass(np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou)
+
+        matched = np.flatnonzero(match_det >= 0)
+        kf.update(matched, xyxy_to_cxcywh(d_boxes[match_det[matched]]), dt)
+        m_scores = d_scores[match_det[matched]]
+        self._hits[matched] += 1
+        self._score_sum[matched] += m_scores
+        self._last_score[matched] = m_scores
+        unmatched = match_det < 0
+        self._misses[unmatched] += 1
+        self._since[unmatched] += dt
+        self._misses[matched] = 0
+        self._since[matched] = 0.0
+        # the input index of each track's detection in this frame
+        track_det = np.where(match_det >= 0, det_idx[np.maximum(match_det, 0)] if n_dets else -1, -1)
+
+        # every detection left unmatched starts a tentative track
+        new = np.flatnonzero(det_free)
+        if len(new):
+            kf.add(xyxy_to_cxcywh(d_boxes[new]), dt)
+            keys = np.arange(self._next_key, self._next_key + len(new), dtype=np.int64)
+            self._next_key += len(new)
+            self._key = np.concatenate([self._key, keys])
+            self._id = np.concatenate([self._id, np.zeros(len(new), np.int64)])
+            self._hits = np.concatenate([self._hits, np.ones(len(new), np.int64)])
+            self._misses = np.concatenate([self._misses, np.zeros(len(new), np.int64)])
+            self._since = np.concatenate([self._since, np.zeros(len(new))])
+            self._score_sum = np.concatenate([self._score_sum, d_scores[new]])
+            self._last_score = np.concatenate([self._last_score, d_scores[new]])
+            track_det = np.concatenate([track_det, det_idx[new]])
+        backfill, track_det = self._confirm_and_prune(frame_index, track_det)
+        return self._report(frame_index, track_det, cam, source, backfill)
+
+    def _confirm_and_prune(
+        self, frame_index: int, track_det: NDArray[np.int64]
+    ) -> tuple[list[BackfilledBox], NDArray[np.int64]]:
+        """Confirm tracks that earned it, then drop the expired ones; returns their backfill."""
+        cfg = self.config
+        x = self._kf.x
+        tentative = self._id == 0
+        mean_score = self._score_sum / np.maximum(self._hits, 1)
+        promote = np.flatnonzero(
+            tentative & (self._hits >= cfg.min_hits) & (mean_score >= cfg.confirm_score) & (self._misses == 0)
+        )
+        out: list[BackfilledBox] = []
+        for i in promote:
+            self._id[i] = self._next_id
+            self._next_id += 1
+            for f, box, score in self._history.pop(int(self._key[i]), []):
+                out.append(BackfilledBox(f, int(self._id[i]), box, score))
+        if cfg.backfill:
+            still = np.flatnonzero((self._id == 0) & (track_det >= 0))
+            boxes = _cxcywh_to_xyxy(x[still])
+            for j, i in enumerate(still):
+                self._history.setdefault(int(self._key[i]), []).append(
+                    (frame_index, self._clip(boxes[j : j + 1])[0], float(self._last_score[i]))
+                )
+        # drop tentative tracks that missed too often, and confirmed ones past their time
+        drop = (self._id == 0) & (self._misses > cfg.tentative_max_misses)
+        if cfg.world_memory:
+            drop |= (self._id > 0) & (self._since > cfg.memory_s)
+        else:
+            vis = _visible_fraction(_cxcywh_to_xyxy(x), self._size)
+            drop |= (self._id > 0) & ((self._since > cfg.max_coast_s) | (vis < cfg.min_visible))
+        if drop.any():
+            for key in self._key[drop & (self._id == 0)]:
+                self._history.pop(int(key), None)
+            keep = ~drop
+            self._kf.keep(keep)
+            for name in ("_key", "_id", "_hits", "_misses", "_since", "_score_sum", "_last_score"):
+                setattr(self, name, getattr(self, name)[keep])
+            track_det = track_det[keep]
+        return out, track_det
+
+    def _clip(self, boxes: FloatArray) -> FloatArray:
+        if self._size is None:
+            return boxes
+        w, h = self._size
+        return np.clip(boxes, 0.0, [w, h, w, h])
+
+    def _report(
+        self, frame_index: int, track_det: NDArray[np.int64], cam: CameraMotion, source: str,
+        backfill: list[BackfilledBox],
+    ) -> Tracks:
+        cfg = self.config
+        boxes = _cxcywh_to_xyxy(self._kf.x)
+        vis = _visible_fraction(boxes, self._size)
+        matched = track_det >= 0
+        show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | (self._since <= cfg.max_coast_s))
+        idx = np.flatnonzero(show)
+        order = idx[np.argsort(self._id[idx], kind="stable")]
+        return Tracks(
+            frame_index=frame_index,
+            ids=self._id[order].copy(),
+            boxes=self._clip(boxes[order]),
+            scores=self._last_score[order].copy(),
+            coasting=~matched[order],
+            det_index=track_det[order].astype(np.int64),
+            motion=cam,
+            motion_source=source,
+            backfill=backfill,
+        )

@@ -1,0 +1,100 @@
+"""IoU between boxes and the gated Hungarian assignment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+__all__ = ["Assignment", "assign", "iou_matrix", "xywh_to_xyxy", "xyxy_to_cxcywh"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def xywh_to_xyxy(boxes: FloatArray) -> FloatArray:
+    """Convert (N, 4) [x, y, w, h] (top-left origin) to [x1, y1, x2, y2]."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
+
+
+def xyxy_to_cxcywh(boxes: FloatArray) -> FloatArray:
+    """Convert (N, 4) [x1, y1, x2, y2] to the filter's [xc, yc, w, h]."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    wh = b[:, 2:] - b[:, :2]
+    return np.concatenate([b[:, :2] + wh / 2, wh], axis=1)
+
+
+def iou_matrix(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Intersection over union of every box in ``a`` with every box in ``b``.
+
+    Args:
+        a: (N, 4) boxes [x1, y1, x2, y2].
+        b: (M, 4) boxes [x1, y1, x2, y2].
+
+    Returns:
+        (N, M) IoU values in [0, 1]; degenerate boxes give 0.
+    """
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return np.zeros((a.shape[0], b.shape[0]))
+    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
+    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
+    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
+    area_a = np.clip(a[:, 2] - a[:, 0], 0, None) * np.clip(a[:, 3] - a[:, 1], 0, None)
+    area_b = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
+    union = area_a[:, None] + area_b[None, :] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(union > 0, inter / union, 0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """The result of one association pass.
+
+    Attributes:
+        rows: Indices into the tracks of each match.
+        cols: Indices into the detections of each match (same length as ``rows``).
+        unmatched_rows: Track indices left unmatched.
+        unmatched_cols: Detection indices left unmatched.
+    """
+
+    rows: IntArray
+    cols: IntArray
+    unmatched_rows: IntArray
+    unmatched_cols: IntArray
+
+
+def assign(similarity: FloatArray, threshold: float) -> Assignment:
+    """Match rows to columns maximising total similarity, keeping pairs above a gate.
+
+    The Hungarian algorithm (``scipy.optimize.linear_sum_assignment``) runs on the whole
+    matrix; pairs whose similarity is below ``threshold`` or not positive are then dropped,
+    so two boxes that do not overlap are never matched. Every row and column ends up
+    either in a match or in the unmatched lists, whatever the matrix's shape.
+
+    Args:
+        similarity: (N, M) similarity, e.g. IoU.
+        threshold: Smallest similarity a match may have.
+
+    Returns:
+        The matches and the unmatched rows and columns, as index arrays into ``similarity``.
+    """
+    sim = np.asarray(similarity, dtype=np.float64)
+    n, m = sim.shape
+    if n == 0 or m == 0:
+        empty = np.zeros(0, dtype=np.intp)
+        return Assignment(empty, empty.copy(), np.arange(n, dtype=np.intp), np.arange(m, dtype=np.intp))
+    allowed = (sim >= threshold) & (sim > 0)
+    # pairs outside the gate cost more than any allowed pair can, so they never displace one
+    cost = np.where(allowed, -sim, 1.0)
+    rows, cols = linear_sum_assignment(cost)
+    ok = allowed[rows, cols]
+    rows, cols = rows[ok].astype(np.intp), cols[ok].astype(np.intp)
+    free_rows = np.setdiff1d(np.arange(n), rows).astype(np.intp)
+    free_cols = np.setdiff1d(np.arange(m), cols).astype(np.intp)
+    return Assignment(rows, cols, free_rows, free_cols)

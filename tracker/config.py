@@ -1,0 +1,130 @@
+"""Tracker settings and the named presets."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from tracker.cmc import CMC_METHODS
+from tracker.errors import ConfigError
+
+__all__ = ["PRESETS", "TrackerConfig"]
+
+PRESETS = ("default", "paper")
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every option of :class:`tracker.AgriSORT`.
+
+    Times are in seconds so that 10 and 30 frames/s recordings behave alike; the tracker
+    turns them into frame counts with the real time step between frames.
+
+    Attributes:
+        fps: Frame rate used for dt when frames come without timestamps.
+        sigma_q: Process noise (Q = diag(sigma_q**2) * dt).
+        sigma_r: Measurement noise (R = diag(sigma_r**2) * dt).
+        cmc: Camera-motion method, one of ``tracker.cmc.CMC_METHODS``.
+        cmc_work_width: Width the frame is resized to for camera-motion estimation.
+        cmc_fallback: Motion used when the estimate fails: "identity" or "last" (the last good one).
+        min_score: Detections below this score are ignored.
+        iou_threshold: Smallest IoU of a match in the first association pass.
+        min_hits: Matched frames before a track is confirmed and gets an ID.
+        max_coast_s: Seconds a confirmed track coasts on camera motion, reported, while unmatched.
+        tentative_max_misses: Frames a tentative track may go unmatched before it is dropped.
+        min_visible: Fraction of a box that must lie inside the image for it to be reported.
+        predict_size: Scale w and h with the camera motion's local scale (zoom); the paper keeps them.
+        low_score_pass: A second pass matches unmatched confirmed tracks to low-score detections.
+        high_score: Detections at or above this score go to the first pass (when low_score_pass).
+        low_iou_threshold: Smallest IoU of a match in the low-score pass.
+        confirm_score: Mean detection score a track needs to be confirmed.
+        world_memory: Keep tracks that left the image, carried by the camera motion, and re-find
+            them when the camera comes back (a U-turn along the row); bunches do not move.
+        memory_s: Seconds a track is remembered after its last match (world_memory).
+        memory_iou: Smallest IoU of a re-found match (world_memory).
+        refine_motion: Correct the camera motion with the matched tracks' mean residual, so that
+            coasting and remembered tracks do not drift.
+        backfill: When a track is confirmed, also report its tentative boxes (offline runs).
+    """
+
+    fps: float = 30.0
+    sigma_q: float = 0.05
+    sigma_r: float = 0.00625
+    cmc: str = "lk-affine"
+    cmc_work_width: int = 640
+    cmc_fallback: str = "last"
+    min_score: float = 0.0
+    iou_threshold: float = 0.3
+    min_hits: int = 3
+    max_coast_s: float = 1.0
+    tentative_max_misses: int = 0
+    min_visible: float = 0.3
+    predict_size: bool = False
+    low_score_pass: bool = False
+    high_score: float = 0.5
+    low_iou_threshold: float = 0.3
+    confirm_score: float = 0.0
+    world_memory: bool = False
+    memory_s: float = 60.0
+    memory_iou: float = 0.1
+    refine_motion: bool = False
+    backfill: bool = False
+
+    def __post_init__(self) -> None:
+        if self.fps <= 0:
+            raise ConfigError(f"fps must be positive, got {self.fps}")
+        if self.cmc not in CMC_METHODS:
+            raise ConfigError(f"unknown camera-motion method {self.cmc!r}; choose one of {', '.join(CMC_METHODS)}")
+        if self.cmc_fallback not in ("identity", "last"):
+            raise ConfigError(f"cmc_fallback must be 'identity' or 'last', got {self.cmc_fallback!r}")
+        for name in ("iou_threshold", "low_iou_threshold", "memory_iou", "min_visible"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"{name} must be in (0, 1], got {value}")
+        if self.min_hits < 1 or self.tentative_max_misses < 0:
+            raise ConfigError("min_hits must be >= 1 and tentative_max_misses >= 0")
+        if self.max_coast_s < 0 or self.memory_s < 0:
+            raise ConfigError("max_coast_s and memory_s must be >= 0")
+
+    @classmethod
+    def preset(cls, name: str = "default", **overrides: Any) -> TrackerConfig:
+        """Build a preset, with some options overridden.
+
+        Args:
+            name: "paper" reproduces the paper's description: one IoU pass over all
+                detections, fixed box sizes, the identity when camera motion fails, no memory.
+                "default" adds what the benchmark shows helps (see the README).
+            **overrides: Options to change, by attribute name.
+
+        Returns:
+            The configuration.
+        """
+        if name == "paper":
+            base = cls(cmc_fallback="identity")
+        elif name == "default":
+            base = cls(
+                iou_threshold=0.2,
+                min_hits=3,
+                max_coast_s=2.0,
+                tentative_max_misses=1,
+                predict_size=True,
+                low_score_pass=True,
+                high_score=0.5,
+                low_iou_threshold=0.3,
+                confirm_score=0.55,
+                world_memory=True,
+                memory_iou=0.1,
+                refine_motion=True,
+                backfill=True,
+            )
+        else:
+            raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigError(f"unknown tracker option(s): {', '.join(unknown)}")
+        return replace(base, **overrides)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The options as a plain dictionary (for summaries)."""
+        return asdict(self)
