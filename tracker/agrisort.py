@@ -237,9 +237,9 @@ class AgriSORT(Tracker):
         x = self._kf.x
         tentative = self._id == 0
         mean_score = self._score_sum / np.maximum(self._hits, 1)
-        promote = np.flatnonzero(
-            tentative & (self._hits >= cfg.min_hits) & (mean_score >= cfg.confirm_score) & (self._misses == 0)
-        )
+        earned = (self._hits >= cfg.min_hits) & (mean_score >= cfg.confirm_score)
+        earned |= self._last_score >= cfg.instant_score
+        promote = np.flatnonzero(tentative & earned & (self._misses == 0))
         out: list[BackfilledBox] = []
         for i in promote:
             self._id[i] = self._next_id

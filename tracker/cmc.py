@@ -118,19 +118,20 @@ class MotionEstimator(ABC):
         """
         if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
             raise InputError("frame must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4)")
-        if frame.ndim == 3:
-            code = cv2.COLOR_BGR2GRAY if frame.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-            gray = cv2.cvtColor(frame, code)
-        else:
-            gray = frame
-        w = gray.shape[1]
+        if frame.ndim == 3 and frame.shape[2] not in (3, 4):
+            raise InputError(f"frame must have 3 (BGR) or 4 (BGRA) channels, got {frame.shape[2]}")
+        w = frame.shape[1]
+        small = frame
         if self.work_width and w > self.work_width:
+            # shrinking first and converting the small image is cheaper than the other way round
             self._scale = self.work_width / w
-            h = max(1, round(gray.shape[0] * self._scale))
-            gray = cv2.resize(gray, (self.work_width, h), interpolation=cv2.INTER_AREA)
+            h = max(1, round(frame.shape[0] * self._scale))
+            small = cv2.resize(frame, (self.work_width, h), interpolation=cv2.INTER_AREA)
         else:
             self._scale = 1.0
-        return np.ascontiguousarray(gray)
+        if small.ndim == 3:
+            small = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY if small.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+        return np.ascontiguousarray(small)
 
     def estimate(self, frame: Image) -> CameraMotion:
         """Estimate the motion from the previous frame to ``frame``.
@@ -202,20 +203,22 @@ class LKEstimator(MotionEstimator):
         levels: Pyramid levels above the base image.
         detect_scale: Corners are detected on the working image scaled by this factor.
         grid: Columns and rows of cells over which corners are spread evenly (None: strongest first).
+        iterations: Most Lucas-Kanade iterations per pyramid level.
         **kwargs: Passed to :class:`MotionEstimator`.
     """
 
     def __init__(
         self,
         model: str = "affine",
-        max_corners: int = 200,
+        max_corners: int = 150,
         refresh_below: float = 1.0,
         quality: float = 0.01,
         min_distance: float = 10.0,
         win_size: int = 15,
-        levels: int = 3,
+        levels: int = 2,
         detect_scale: float = 0.5,
         grid: tuple[int, int] | None = (8, 5),
+        iterations: int = 10,
         **kwargs: float,
     ) -> None:
         super().__init__(model, **kwargs)  # type: ignore[arg-type]
@@ -231,7 +234,8 @@ class LKEstimator(MotionEstimator):
         self.min_distance = float(min_distance)
         self.win_size = int(win_size)
         self.levels = int(levels)
-        self._criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+        self.iterations = int(iterations)
+        self._criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, self.iterations, 0.03)
         self._prev: Image | None = None
         self._pts: NDArray[np.float32] | None = None
 
@@ -268,6 +272,7 @@ class LKEstimator(MotionEstimator):
 
     def _estimate_gray(self, gray: Image) -> CameraMotion:
         prev, self._prev = self._prev, gray
+        win = (self.win_size, self.win_size)
         if prev is None or prev.shape != gray.shape:
             self._pts = None
             return CameraMotion.identity("first frame")
@@ -281,8 +286,7 @@ class LKEstimator(MotionEstimator):
             self._pts = None
             return CameraMotion.identity(f"too few corners ({len(pts)})")
         nxt, status, _err = cv2.calcOpticalFlowPyrLK(
-            prev, gray, pts, None, winSize=(self.win_size, self.win_size),
-            maxLevel=self.levels, criteria=self._criteria,
+            prev, gray, pts, None, winSize=win, maxLevel=self.levels, criteria=self._criteria,
         )
         good = status.ravel() == 1
         src, dst = pts[good].reshape(-1, 2), nxt[good].reshape(-1, 2)

@@ -38,6 +38,8 @@ class TrackerConfig:
         high_score: Detections at or above this score go to the first pass (when low_score_pass).
         low_iou_threshold: Smallest IoU of a match in the low-score pass.
         confirm_score: Mean detection score a track needs to be confirmed.
+        instant_score: A detection at or above this score confirms its new track at once,
+            whatever ``min_hits`` says (above 1: never); bunches seen briefly still count.
         world_memory: Keep tracks that left the image, carried by the camera motion, and re-find
             them when the camera comes back (a U-turn along the row); bunches do not move.
         memory_s: Seconds a track is remembered after its last match (world_memory).
@@ -64,6 +66,7 @@ class TrackerConfig:
     high_score: float = 0.5
     low_iou_threshold: float = 0.3
     confirm_score: float = 0.0
+    instant_score: float = 1.01
     world_memory: bool = False
     memory_s: float = 60.0
     memory_iou: float = 0.1
@@ -104,16 +107,17 @@ class TrackerConfig:
         elif name == "default":
             base = cls(
                 iou_threshold=0.2,
-                min_hits=3,
+                min_hits=2,
                 max_coast_s=2.0,
-                tentative_max_misses=1,
+                tentative_max_misses=10,
                 predict_size=True,
                 low_score_pass=True,
                 high_score=0.5,
                 low_iou_threshold=0.3,
                 confirm_score=0.55,
+                instant_score=0.8,
                 world_memory=True,
-                memory_iou=0.1,
+                memory_iou=0.25,
                 refine_motion=True,
                 backfill=True,
             )
