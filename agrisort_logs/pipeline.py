@@ -22,7 +22,7 @@ from agrisort_logs.mot import (
 )
 from tracker import AgriSORT, Tracks, TrackerConfig
 
-__all__ = ["SequenceRun", "iter_frames", "track_frames", "track_sequence"]
+__all__ = ["SequenceRun", "iter_frames", "track_frames", "track_sequence", "tracks_to_rows"]
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +71,11 @@ def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uin
         yield img
 
 
-def _rows(tracks: Tracks) -> list[ResultRow]:
+def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:
+    """MOT result rows (1-based frames, top-left x, y, w, h) of one update's tracks and backfill.
+
+    A coasting track's row has score 0: no detection supported it in that frame.
+    """
     out: list[ResultRow] = []
     f = tracks.frame_index + 1
     for i, box, s, c in zip(tracks.ids, tracks.boxes, tracks.scores, tracks.coasting, strict=True):
@@ -105,7 +109,7 @@ def track_frames(
         tracks = tracker.update(det.boxes, det.scores, frame, timestamp=(k - 1) / info.frame_rate,
                                 image_size=size)
         run.tracker_seconds += time.perf_counter() - t0
-        run.rows.extend(_rows(tracks))
+        run.rows.extend(tracks_to_rows(tracks))
         run.frames += 1
         if bar is not None:
             bar.update(1)

@@ -1,0 +1,210 @@
+"""Tracking benchmark on vinesim's bench.json: AgriSORT presets against peer trackers.
+
+    python benchmarks/tracking.py [--cache DIR] [--shared DIR] [--no-peers]
+
+Renders ../shared/vinesim/bench.json into a cache folder outside the repository (once),
+decodes each sequence's frames into memory, runs every tracker on the same detections
+timing only its update calls (camera motion included, decoding excluded), scores all of
+them with TrackEval, and prints markdown tables: trackers on COMBINED, per sequence, and
+the camera-motion estimators' error against camera/homographies.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from agrisort_logs.evaluate import EvalReport, evaluate  # noqa: E402
+from agrisort_logs.mot import (  # noqa: E402
+    FrameDetections,
+    SequenceInfo,
+    find_sequences,
+    frame_paths,
+    read_detections,
+    read_sequence_info,
+    write_results,
+)
+from agrisort_logs.pipeline import tracks_to_rows  # noqa: E402
+from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
+
+DEFAULT_CACHE = Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs")) / "vinesim-bench"
+
+
+def render(shared: Path, cache: Path) -> None:
+    """Render bench.json into ``cache`` unless a complete rendering is there."""
+    spec = shared / "vinesim" / "bench.json"
+    import json
+
+    names = [s["name"] for s in json.loads(spec.read_text())]
+    if all((cache / n / "seqinfo.ini").is_file() for n in names):
+        return
+    tmp = cache.with_name(cache.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    print(f"rendering {spec} into {cache} ...", flush=True)
+    subprocess.run(
+        [sys.executable, str(shared / "vinesim" / "vinesim.py"), "--rows", str(shared / "vinesim" / "rows"),
+         "--spec", str(spec), "--out", str(tmp)],
+        check=True,
+    )
+    shutil.rmtree(cache, ignore_errors=True)
+    tmp.rename(cache)
+
+
+def load_frames(info: SequenceInfo) -> list[np.ndarray]:
+    frames = []
+    for p in frame_paths(info):
+        img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if img is None:
+            raise SystemExit(f"{p}: cannot decode; delete {info.path.parent} to render it again")
+        frames.append(img)
+    return frames
+
+
+Runner = Callable[[SequenceInfo, list[np.ndarray], dict[int, FrameDetections]], tuple[list, float]]
+
+
+def ours(preset: str, cmc: str = "lk-affine") -> Runner:
+    def run(info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]) -> tuple[list, float]:
+        tracker = AgriSORT(replace(TrackerConfig.preset(preset, cmc=cmc), fps=info.frame_rate))
+        rows: list = []
+        spent = 0.0
+        for k, frame in enumerate(frames, start=1):
+            d = dets.get(k, FrameDetections.empty())
+            t0 = time.perf_counter()
+            tracks = tracker.update(d.boxes, d.scores, frame, timestamp=(k - 1) / info.frame_rate)
+            spent += time.perf_counter() - t0
+            rows.extend(tracks_to_rows(tracks))
+        return rows, spent
+
+    return run
+
+
+def peer(name: str) -> Runner:
+    from benchmarks.peers import make_peer
+
+    def run(info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]) -> tuple[list, float]:
+        tracker = make_peer(name, info.frame_rate)
+        rows: list = []
+        spent = 0.0
+        for k, frame in enumerate(frames, start=1):
+            d = dets.get(k, FrameDetections.empty())
+            arr = np.concatenate([d.boxes, d.scores[:, None]], axis=1)
+            t0 = time.perf_counter()
+            out = tracker.update(arr, frame if tracker.needs_frames else None)
+            spent += time.perf_counter() - t0
+            for x1, y1, x2, y2, tid in out:
+                rows.append((k, int(tid), float(x1), float(y1), float(x2 - x1), float(y2 - y1), 1.0))
+        return rows, spent
+
+    return run
+
+
+def cmc_errors(frames: list[np.ndarray], truth: np.ndarray, method: str) -> tuple[list[float], float, int]:
+    """Mean grid-point error (px) per frame of one estimator, its time, and its failures."""
+    h, w = frames[0].shape[:2]
+    gx, gy = np.meshgrid(np.linspace(0, w, 17), np.linspace(0, h, 10))
+    grid = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=1)
+
+    def proj(m: np.ndarray) -> np.ndarray:
+        q = grid @ m.T
+        return q[:, :2] / q[:, 2:]
+
+    est = make_estimator(method)
+    errors, spent, failed = [], 0.0, 0
+    for k, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        m = est.estimate(frame)
+        spent += time.perf_counter() - t0
+        if k == 0:
+            continue
+        if not m.ok:
+            failed += 1
+            continue
+        errors.append(float(np.linalg.norm(proj(m.matrix) - proj(truth[k]), axis=1).mean()))
+    return errors, spent, failed
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"rendered sequences (default {DEFAULT_CACHE})")
+    ap.add_argument("--shared", type=Path, default=REPO.parent / "shared", help="the shared folder with vinesim/")
+    ap.add_argument("--no-peers", action="store_true", help="run only AgriSORT")
+    ap.add_argument("--all-cmc", action="store_true", help="also run the default preset with every CMC variant")
+    args = ap.parse_args()
+
+    render(args.shared, args.cache)
+    infos = [read_sequence_info(s) for s in find_sequences([args.cache])]
+    runners: dict[str, Runner] = {"AgriSORT default": ours("default"), "AgriSORT paper": ours("paper")}
+    if args.all_cmc:
+        for m in CMC_METHODS[1:4]:
+            runners[f"AgriSORT default ({m})"] = ours("default", m)
+    if not args.no_peers:
+        from benchmarks.peers import available_peers
+
+        for name in available_peers():
+            runners[name] = peer(name)
+    results = args.cache.with_name(args.cache.name + "-results")
+    timing = {name: [0.0, 0] for name in runners}
+    cmc = {m: ([], 0.0, 0, 0) for m in CMC_METHODS if m != "none"}
+    for info in infos:
+        frames = load_frames(info)
+        dets = read_detections(info.path / "det" / "det.txt", info.length)
+        for name, run in runners.items():
+            rows, spent = run(info, frames, dets)
+            write_results(results / name.replace(" ", "_").replace("(", "").replace(")", "") / f"{info.name}.txt", rows)
+            timing[name][0] += spent
+            timing[name][1] += len(frames)
+            print(f"  {info.name}: {name}: {len(frames) / spent:.1f} frames/s", file=sys.stderr, flush=True)
+        truth = np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
+        for m in cmc:
+            errs, spent, failed = cmc_errors(frames, truth, m)
+            e0, s0, f0, n0 = cmc[m]
+            cmc[m] = (e0 + errs, s0 + spent, f0 + failed, n0 + len(frames))
+        del frames
+
+    reports: dict[str, EvalReport] = {}
+    for name in runners:
+        reports[name] = evaluate(args.cache, results / name.replace(" ", "_").replace("(", "").replace(")", ""))
+
+    print(f"\nTracking on vinesim bench.json, COMBINED ({sum(i.length for i in infos)} frames, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; frames/s = tracker update "
+          "calls only, camera motion included, decoding excluded)\n")
+    print("| tracker | HOTA | IDF1 | MOTA | FP | FN | IDs | MT | ML | tracks / GT | count error | frames/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, rep in reports.items():
+        c = rep.combined
+        fps = timing[name][1] / timing[name][0]
+        print(f"| {name} | {c.hota * 100:.2f} | {c.idf1 * 100:.2f} | {c.mota * 100:.2f} | {c.fp} | {c.fn} | "
+              f"{c.ids} | {c.mt} | {c.ml} | {c.track_ids} / {c.gt_ids} | {c.count_error * 100:+.1f}% | {fps:.1f} |")
+    print("\nPer sequence (HOTA / IDF1 / MOTA)\n")
+    names = [i.name for i in infos]
+    print("| tracker | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for name, rep in reports.items():
+        by = {s.name: s for s in rep.sequences}
+        cells = [f"{by[n].hota * 100:.1f} / {by[n].idf1 * 100:.1f} / {by[n].mota * 100:.1f}" for n in names]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    print("\nCamera motion against camera/homographies.txt (mean error over a 17x10 grid of image points, per frame)\n")
+    print("| estimator | median px | p95 px | failed frames | frames/s |")
+    print("|---|---|---|---|---|")
+    for m, (errs, spent, failed, n) in cmc.items():
+        e = np.array(errs)
+        print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
