@@ -56,21 +56,21 @@ def _canopy(rng: np.random.Generator, h: int, w: int) -> NDArray[np.uint8]:
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def _paint_bunches(img: NDArray[np.uint8], rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+def _paint_bunches(img: NDArray[np.uint8], rng: np.random.Generator, n: int, unit: float) -> NDArray[np.float64]:
     h, w = img.shape[:2]
     boxes: list[list[float]] = []
     xs = np.linspace(150, w - 150, n) + rng.uniform(-40, 40, n)
     for x in xs:
-        bw, bh = rng.uniform(60, 110), rng.uniform(90, 170)
+        bw, bh = rng.uniform(60, 110) * unit, rng.uniform(90, 170) * unit
         y = rng.uniform(h * 0.2, h * 0.8 - bh)
         colour = np.array([90, 40, 110]) + rng.uniform(-25, 25, 3)
-        for _ in range(int(bw * bh / 60)):  # berries, denser near the top of the bunch
+        for _ in range(int(bw * bh / (60 * unit * unit))):  # berries, denser near the top of the bunch
             u, v = rng.uniform(0, 1), rng.uniform(0, 1) ** 1.3
             half = 0.5 * (1.0 - 0.6 * v)
             bx = x + bw * (0.5 + (u - 0.5) * 2 * half)
             by = y + bh * v
             c = tuple(int(k) for k in np.clip(colour + rng.normal(0, 18, 3), 0, 255))
-            cv2.circle(img, (int(bx), int(by)), int(rng.uniform(5, 9)), c, -1, cv2.LINE_AA)
+            cv2.circle(img, (int(bx), int(by)), max(2, int(rng.uniform(5, 9) * unit)), c, -1, cv2.LINE_AA)
             cv2.circle(img, (int(bx) - 2, int(by) - 2), 2, (200, 190, 210), -1, cv2.LINE_AA)
         boxes.append([x, y, x + bw, y + bh])
     return np.array(boxes)
@@ -81,18 +81,22 @@ def _poses(spec: DemoSpec, pano_w: int, pano_h: int, rng: np.random.Generator) -
     poses = []
     zoom = 1.0
     cx, cy = spec.width / 2 + 20.0, pano_h / 2
-    speed = (pano_w - spec.width) / (spec.frames * 0.55)
-    direction = 1.0
+    speed = _speed(spec)
+    v = 0.0
     for k in range(spec.frames):
-        if k == int(spec.frames * 0.55):
-            direction = -1.0
+        target = speed if k < spec.frames * 0.55 else -speed
+        v += 0.25 * (target * rng.uniform(0.8, 1.2) - v)  # the walker slows down, turns, speeds up
         zoom += 0.02 * (1.0 + 0.15 * math.sin(k / 17.0) - zoom)
-        cx += direction * speed * rng.uniform(0.7, 1.3)
-        cy = pano_h / 2 + 25 * math.sin(k / 11.0) + rng.normal(0, 2)
+        cx += v
+        cy = pano_h / 2 + 0.05 * spec.height * math.sin(k / 11.0) + rng.normal(0, 1)
         half = spec.width / (2 * zoom)
         cx = min(max(cx, half), pano_w - half)
-        poses.append((cx + rng.normal(0, 2), cy, zoom))
+        poses.append((cx + rng.normal(0, 1), cy, zoom))
     return poses
+
+
+def _speed(spec: DemoSpec) -> float:
+    return 0.025 * spec.width  # pixels per frame along the row
 
 
 def _world_to_image(pose: tuple[float, float, float], spec: DemoSpec) -> NDArray[np.float64]:
@@ -112,9 +116,9 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
         return seq
     rng = np.random.default_rng(spec.seed)
     pano_h = int(spec.height * 1.4)
-    pano_w = int(spec.width * 3.2)
+    pano_w = int(spec.width * 1.3 + _speed(spec) * spec.frames * 0.6)
     pano = _canopy(rng, pano_h, pano_w)
-    world = _paint_bunches(pano, rng, spec.bunches)
+    world = _paint_bunches(pano, rng, spec.bunches, spec.height / 540)
     for sub in ("img1", "gt", "det", "camera"):
         (seq / sub).mkdir(parents=True, exist_ok=True)
     gt_rows: list[str] = []

@@ -238,10 +238,33 @@ class LKEstimator(MotionEstimator):
         self._criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, self.iterations, 0.03)
         self._prev: Image | None = None
         self._pts: NDArray[np.float32] | None = None
+        self._guess: FloatArray | None = None
 
     def _reset_state(self) -> None:
         self._prev = None
         self._pts = None
+        self._guess = None
+
+    def _flow(
+        self, prev: Image, gray: Image, pts: NDArray[np.float32], guess: FloatArray | None
+    ) -> tuple[CameraMotion, NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
+        """Track ``pts`` from ``prev`` into ``gray`` (starting from where ``guess`` puts them) and fit."""
+        win = (self.win_size, self.win_size)
+        if guess is None:
+            nxt, status, _err = cv2.calcOpticalFlowPyrLK(
+                prev, gray, pts, None, winSize=win, maxLevel=self.levels, criteria=self._criteria,
+            )
+        else:
+            start = cv2.transform(pts, guess[:2]) if guess[2, 0] == 0 and guess[2, 1] == 0 \
+                else cv2.perspectiveTransform(pts, guess)
+            nxt, status, _err = cv2.calcOpticalFlowPyrLK(
+                prev, gray, pts, start.astype(np.float32), winSize=win, maxLevel=self.levels,
+                criteria=self._criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            )
+        good = status.ravel() == 1
+        src, dst = pts[good].reshape(-1, 2), nxt[good].reshape(-1, 2)
+        motion, inliers = self._fit(src, dst)
+        return motion, src, dst, inliers
 
     def _corners(self, gray: Image) -> NDArray[np.float32]:
         f = self.detect_scale
@@ -272,12 +295,13 @@ class LKEstimator(MotionEstimator):
 
     def _estimate_gray(self, gray: Image) -> CameraMotion:
         prev, self._prev = self._prev, gray
-        win = (self.win_size, self.win_size)
         if prev is None or prev.shape != gray.shape:
             self._pts = None
+            self._guess = None
             return CameraMotion.identity("first frame")
         if float(gray.mean()) > self.overexposed:
             self._pts = None
+            self._guess = None
             return CameraMotion.identity("over-exposed frame")
         pts = self._pts
         if pts is None or self.refresh_below >= 1.0 or len(pts) < self.refresh_below * self.max_corners:
@@ -285,12 +309,11 @@ class LKEstimator(MotionEstimator):
         if len(pts) < self.min_inliers:
             self._pts = None
             return CameraMotion.identity(f"too few corners ({len(pts)})")
-        nxt, status, _err = cv2.calcOpticalFlowPyrLK(
-            prev, gray, pts, None, winSize=win, maxLevel=self.levels, criteria=self._criteria,
-        )
-        good = status.ravel() == 1
-        src, dst = pts[good].reshape(-1, 2), nxt[good].reshape(-1, 2)
-        motion, inliers = self._fit(src, dst)
+        motion, src, dst, inliers = self._flow(prev, gray, pts, self._guess)
+        if not motion.ok and self._guess is not None:
+            # the camera changed course: try again from no motion
+            motion, src, dst, inliers = self._flow(prev, gray, pts, None)
+        self._guess = motion.matrix if motion.ok else None
         # re-use the inliers, now at their positions in this frame, as next frame's corners
         self._pts = dst[inliers].reshape(-1, 1, 2) if motion.ok else None
         return motion
