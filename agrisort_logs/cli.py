@@ -24,8 +24,13 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("track", help="track MOT-format sequences (seqinfo.ini, img1/, det/det.txt)")
-    t.add_argument("sequences", nargs="+", type=Path, metavar="SEQ",
-                   help="a sequence folder, or a folder of sequence folders")
+    t.add_argument(
+        "sequences",
+        nargs="+",
+        type=Path,
+        metavar="SEQ",
+        help="a sequence folder, or a folder of sequence folders",
+    )
     _tracking_flags(t)
     t.add_argument("--out", type=Path, required=True, help="folder for <sequence>.txt results")
 
@@ -42,7 +47,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _tracking_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=PRESETS, default="default", help="tracker preset (default: default)")
-    p.add_argument("--cmc", choices=CMC_METHODS, default=None, help="camera-motion method (default: lk-affine)")
+    p.add_argument(
+        "--cmc", choices=CMC_METHODS, default=None, help="camera-motion method (default: lk-affine)"
+    )
     p.add_argument("--min-score", type=float, default=None, metavar="S", help="ignore detections below S")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -68,8 +75,11 @@ def _track(seqs: list[Path], out: Path, args: argparse.Namespace) -> None:
     print("|---|---|---|---|---|---|")
     for info in infos:
         run = track_sequence(info, out, config, progress=not args.no_progress and sys.stderr.isatty())
-        print(f"| {run.name} | {run.frames} | {run.tracks} | {run.tracker_fps:.1f} | "
-              f"{run.motion_failures} | {len(run.skipped_frames)} |", flush=True)
+        print(
+            f"| {run.name} | {run.frames} | {run.tracks} | {run.tracker_fps:.1f} | "
+            f"{run.motion_failures} | {len(run.skipped_frames)} |",
+            flush=True,
+        )
     print(f"results: {out}")
 
 

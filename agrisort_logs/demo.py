@@ -53,10 +53,13 @@ def _canopy(rng: np.random.Generator, h: int, w: int) -> NDArray[np.uint8]:
         ang, length = rng.uniform(0, math.pi), rng.uniform(80, 400)
         x1, y1 = x0 + length * math.cos(ang), y0 + length * math.sin(ang)
         cv2.line(img, (int(x0), int(y0)), (int(x1), int(y1)), (30, 60, 90), int(rng.integers(2, 6)))
-    return np.clip(img, 0, 255).astype(np.uint8)
+    out: NDArray[np.uint8] = np.clip(img, 0, 255).astype(np.uint8)
+    return out
 
 
-def _paint_bunches(img: NDArray[np.uint8], rng: np.random.Generator, n: int, unit: float) -> NDArray[np.float64]:
+def _paint_bunches(
+    img: NDArray[np.uint8], rng: np.random.Generator, n: int, unit: float
+) -> NDArray[np.float64]:
     h, w = img.shape[:2]
     boxes: list[list[float]] = []
     xs = np.linspace(150, w - 150, n) + rng.uniform(-40, 40, n)
@@ -76,7 +79,9 @@ def _paint_bunches(img: NDArray[np.uint8], rng: np.random.Generator, n: int, uni
     return np.array(boxes)
 
 
-def _poses(spec: DemoSpec, pano_w: int, pano_h: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
+def _poses(
+    spec: DemoSpec, pano_w: int, pano_h: int, rng: np.random.Generator
+) -> list[tuple[float, float, float]]:
     """Camera centre and zoom per frame: out along the row, then back (a U-turn)."""
     poses = []
     zoom = 1.0
@@ -128,8 +133,9 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
     detect_p = rng.uniform(0.6, 0.95, len(world))
     for k, pose in enumerate(_poses(spec, pano_w, pano_h, rng), start=1):
         a = _world_to_image(pose, spec)
-        frame = cv2.warpAffine(pano, a[:2], (spec.width, spec.height), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_REFLECT)
+        frame = cv2.warpAffine(
+            pano, a[:2], (spec.width, spec.height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+        )
         cv2.imwrite(str(seq / "img1" / f"{k:06d}.jpg"), frame, [cv2.IMWRITE_JPEG_QUALITY, 90])
         step = np.eye(3) if prev is None else a @ np.linalg.inv(prev)
         prev = a
@@ -146,7 +152,9 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
             if rng.random() < detect_p[i] * (1.0 if v > 0.6 else 0.6):
                 d = b + rng.normal(0, 0.03, 4) * [bw, bh, bw, bh]
                 score = rng.beta(7.0, 2.0)
-                det_rows.append(f"{k},-1,{d[0]:.2f},{d[1]:.2f},{d[2] - d[0]:.2f},{d[3] - d[1]:.2f},{score:.4f},-1,-1,-1")
+                det_rows.append(
+                    f"{k},-1,{d[0]:.2f},{d[1]:.2f},{d[2] - d[0]:.2f},{d[3] - d[1]:.2f},{score:.4f},-1,-1,-1"
+                )
         for _ in range(rng.poisson(0.3)):
             w_, h_ = rng.uniform(30, 120), rng.uniform(40, 150)
             x_, y_ = rng.uniform(0, spec.width - w_), rng.uniform(0, spec.height - h_)

@@ -81,7 +81,9 @@ def read_sequence_info(seq: Path) -> SequenceInfo:
     """
     ini = seq / "seqinfo.ini"
     if not ini.is_file():
-        raise SequenceError(f"{ini}: not found; a MOT sequence folder needs seqinfo.ini, img1/ and det/det.txt")
+        raise SequenceError(
+            f"{ini}: not found; a MOT sequence folder needs seqinfo.ini, img1/ and det/det.txt"
+        )
     parser = configparser.ConfigParser()
     try:
         parser.read(ini, encoding="utf-8")
@@ -98,7 +100,8 @@ def read_sequence_info(seq: Path) -> SequenceInfo:
         )
     except (configparser.Error, KeyError, ValueError) as err:
         raise SequenceError(
-            f"{ini}: malformed ({err}); it needs a [Sequence] section with frameRate, seqLength, imWidth, imHeight"
+            f"{ini}: malformed ({err}); it needs a [Sequence] section with "
+            "frameRate, seqLength, imWidth, imHeight"
         ) from err
 
 
@@ -150,7 +153,9 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
     if np.any(frames < 1) or np.any(frames != np.round(frames)):
         raise DetectionFileError(f"{path}: frame numbers must be whole numbers >= 1")
     if length is not None and frames.max() > length:
-        raise DetectionFileError(f"{path}: frame {int(frames.max())} is beyond the sequence's {length} frames")
+        raise DetectionFileError(
+            f"{path}: frame {int(frames.max())} is beyond the sequence's {length} frames"
+        )
     order = np.argsort(frames, kind="stable")
     raw = raw[order]
     boxes = np.concatenate([raw[:, 2:4], raw[:, 2:4] + raw[:, 4:6]], axis=1)
@@ -194,7 +199,10 @@ def write_results(path: Path, rows: Sequence[ResultRow]) -> None:
     try:
         _atomic_write(
             path,
-            (f"{f},{i},{x:.2f},{y:.2f},{w:.2f},{h:.2f},{s:.4f},-1,-1,-1\n" for f, i, x, y, w, h, s in ordered),
+            (
+                f"{f},{i},{x:.2f},{y:.2f},{w:.2f},{h:.2f},{s:.4f},-1,-1,-1\n"
+                for f, i, x, y, w, h, s in ordered
+            ),
         )
     except OSError as err:
         raise OutputError(f"{path}: cannot write results ({err}); check the --out folder") from err

@@ -20,7 +20,7 @@ from agrisort_logs.mot import (
     read_detections,
     write_results,
 )
-from tracker import AgriSORT, Tracks, TrackerConfig
+from tracker import AgriSORT, TrackerConfig, Tracks
 
 __all__ = ["SequenceRun", "iter_frames", "track_frames", "track_sequence", "tracks_to_rows"]
 
@@ -68,7 +68,9 @@ def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uin
         if img is None:
             log.warning("%s: cannot read or decode the image; tracking this frame without it", path)
             run.skipped_frames.append(str(path))
-        yield img
+            yield None
+        else:
+            yield np.asarray(img, np.uint8)
 
 
 def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:
@@ -79,12 +81,30 @@ def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:
     out: list[ResultRow] = []
     f = tracks.frame_index + 1
     for i, box, s, c in zip(tracks.ids, tracks.boxes, tracks.scores, tracks.coasting, strict=True):
-        out.append((f, int(i), float(box[0]), float(box[1]), float(box[2] - box[0]), float(box[3] - box[1]),
-                    0.0 if c else float(s)))
+        out.append(
+            (
+                f,
+                int(i),
+                float(box[0]),
+                float(box[1]),
+                float(box[2] - box[0]),
+                float(box[3] - box[1]),
+                0.0 if c else float(s),
+            )
+        )
     for b in tracks.backfill:
         box = b.box
-        out.append((b.frame_index + 1, b.track_id, float(box[0]), float(box[1]), float(box[2] - box[0]),
-                    float(box[3] - box[1]), b.score))
+        out.append(
+            (
+                b.frame_index + 1,
+                b.track_id,
+                float(box[0]),
+                float(box[1]),
+                float(box[2] - box[0]),
+                float(box[3] - box[1]),
+                b.score,
+            )
+        )
     return out
 
 
@@ -106,8 +126,9 @@ def track_frames(
     for k, frame in enumerate(frames, start=1):
         det = detections.get(k, FrameDetections.empty())
         t0 = time.perf_counter()
-        tracks = tracker.update(det.boxes, det.scores, frame, timestamp=(k - 1) / info.frame_rate,
-                                image_size=size)
+        tracks = tracker.update(
+            det.boxes, det.scores, frame, timestamp=(k - 1) / info.frame_rate, image_size=size
+        )
         run.tracker_seconds += time.perf_counter() - t0
         run.rows.extend(tracks_to_rows(tracks))
         run.frames += 1

@@ -41,7 +41,9 @@ from agrisort_logs.mot import (  # noqa: E402
 from agrisort_logs.pipeline import tracks_to_rows  # noqa: E402
 from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
 
-DEFAULT_CACHE = Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs")) / "vinesim-bench"
+DEFAULT_CACHE = (
+    Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs")) / "vinesim-bench"
+)
 
 
 def render(shared: Path, cache: Path) -> None:
@@ -56,8 +58,16 @@ def render(shared: Path, cache: Path) -> None:
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"rendering {spec} into {cache} ...", flush=True)
     subprocess.run(
-        [sys.executable, str(shared / "vinesim" / "vinesim.py"), "--rows", str(shared / "vinesim" / "rows"),
-         "--spec", str(spec), "--out", str(tmp)],
+        [
+            sys.executable,
+            str(shared / "vinesim" / "vinesim.py"),
+            "--rows",
+            str(shared / "vinesim" / "rows"),
+            "--spec",
+            str(spec),
+            "--out",
+            str(tmp),
+        ],
         check=True,
     )
     shutil.rmtree(cache, ignore_errors=True)
@@ -78,7 +88,9 @@ Runner = Callable[[SequenceInfo, list[np.ndarray], dict[int, FrameDetections]], 
 
 
 def ours(preset: str, cmc: str = "lk-affine") -> Runner:
-    def run(info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]) -> tuple[list, float]:
+    def run(
+        info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
+    ) -> tuple[list, float]:
         tracker = AgriSORT(replace(TrackerConfig.preset(preset, cmc=cmc), fps=info.frame_rate))
         rows: list = []
         spent = 0.0
@@ -96,7 +108,9 @@ def ours(preset: str, cmc: str = "lk-affine") -> Runner:
 def peer(name: str) -> Runner:
     from benchmarks.peers import make_peer
 
-    def run(info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]) -> tuple[list, float]:
+    def run(
+        info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
+    ) -> tuple[list, float]:
         tracker = make_peer(name, info.frame_rate)
         rows: list = []
         spent = 0.0
@@ -140,10 +154,16 @@ def cmc_errors(frames: list[np.ndarray], truth: np.ndarray, method: str) -> tupl
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"rendered sequences (default {DEFAULT_CACHE})")
-    ap.add_argument("--shared", type=Path, default=REPO.parent / "shared", help="the shared folder with vinesim/")
+    ap.add_argument(
+        "--cache", type=Path, default=DEFAULT_CACHE, help=f"rendered sequences (default {DEFAULT_CACHE})"
+    )
+    ap.add_argument(
+        "--shared", type=Path, default=REPO.parent / "shared", help="the shared folder with vinesim/"
+    )
     ap.add_argument("--no-peers", action="store_true", help="run only AgriSORT")
-    ap.add_argument("--all-cmc", action="store_true", help="also run the default preset with every CMC variant")
+    ap.add_argument(
+        "--all-cmc", action="store_true", help="also run the default preset with every CMC variant"
+    )
     args = ap.parse_args()
 
     render(args.shared, args.cache)
@@ -165,7 +185,9 @@ def main() -> None:
         dets = read_detections(info.path / "det" / "det.txt", info.length)
         for name, run in runners.items():
             rows, spent = run(info, frames, dets)
-            write_results(results / name.replace(" ", "_").replace("(", "").replace(")", "") / f"{info.name}.txt", rows)
+            write_results(
+                results / name.replace(" ", "_").replace("(", "").replace(")", "") / f"{info.name}.txt", rows
+            )
             timing[name][0] += spent
             timing[name][1] += len(frames)
             print(f"  {info.name}: {name}: {len(frames) / spent:.1f} frames/s", file=sys.stderr, flush=True)
@@ -178,18 +200,25 @@ def main() -> None:
 
     reports: dict[str, EvalReport] = {}
     for name in runners:
-        reports[name] = evaluate(args.cache, results / name.replace(" ", "_").replace("(", "").replace(")", ""))
+        reports[name] = evaluate(
+            args.cache, results / name.replace(" ", "_").replace("(", "").replace(")", "")
+        )
 
-    print(f"\nTracking on vinesim bench.json, COMBINED ({sum(i.length for i in infos)} frames, "
-          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; frames/s = tracker update "
-          "calls only, camera motion included, decoding excluded)\n")
+    print(
+        f"\nTracking on vinesim bench.json, COMBINED ({sum(i.length for i in infos)} frames, "
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; frames/s = tracker update "
+        "calls only, camera motion included, decoding excluded)\n"
+    )
     print("| tracker | HOTA | IDF1 | MOTA | FP | FN | IDs | MT | ML | tracks / GT | count error | frames/s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, rep in reports.items():
         c = rep.combined
         fps = timing[name][1] / timing[name][0]
-        print(f"| {name} | {c.hota * 100:.2f} | {c.idf1 * 100:.2f} | {c.mota * 100:.2f} | {c.fp} | {c.fn} | "
-              f"{c.ids} | {c.mt} | {c.ml} | {c.track_ids} / {c.gt_ids} | {c.count_error * 100:+.1f}% | {fps:.1f} |")
+        print(
+            f"| {name} | {c.hota * 100:.2f} | {c.idf1 * 100:.2f} | {c.mota * 100:.2f} | {c.fp} | {c.fn} | "
+            f"{c.ids} | {c.mt} | {c.ml} | {c.track_ids} / {c.gt_ids} | "
+            f"{c.count_error * 100:+.1f}% | {fps:.1f} |"
+        )
     print("\nPer sequence (HOTA / IDF1 / MOTA)\n")
     names = [i.name for i in infos]
     print("| tracker | " + " | ".join(names) + " |")
@@ -198,7 +227,10 @@ def main() -> None:
         by = {s.name: s for s in rep.sequences}
         cells = [f"{by[n].hota * 100:.1f} / {by[n].idf1 * 100:.1f} / {by[n].mota * 100:.1f}" for n in names]
         print(f"| {name} | " + " | ".join(cells) + " |")
-    print("\nCamera motion against camera/homographies.txt (mean error over a 17x10 grid of image points, per frame)\n")
+    print(
+        "\nCamera motion against camera/homographies.txt "
+        "(mean error over a 17x10 grid of image points, per frame)\n"
+    )
     print("| estimator | median px | p95 px | failed frames | frames/s |")
     print("|---|---|---|---|---|")
     for m, (errs, spent, failed, n) in cmc.items():

@@ -12,4 +12,5 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 @pytest.fixture(scope="session")
 def demo_seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small rendered demo row (MOT layout), shared by the tests that only read it."""
-    return render_demo(tmp_path_factory.mktemp("demo"), DemoSpec(frames=60, width=640, height=360, bunches=12))
+    spec = DemoSpec(frames=60, width=640, height=360, bunches=12)
+    return render_demo(tmp_path_factory.mktemp("demo"), spec)

@@ -105,7 +105,9 @@ def test_corrupt_frame_is_skipped_and_named(demo_seq: Path, tmp_path: Path,
     assert cv2.imread(str(bad)) is None
 
 
-def test_demo_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+def test_demo_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     from agrisort_logs import demo
 
     small = demo.DemoSpec(frames=40, width=480, height=270, bunches=8)

@@ -53,8 +53,10 @@ class AgriSORT(Tracker):
 
     def __init__(self, config: TrackerConfig | None = None, estimator: MotionEstimator | None = None) -> None:
         self.config = config if config is not None else TrackerConfig.preset("default")
-        self.estimator = estimator if estimator is not None else make_estimator(
-            self.config.cmc, self.config.cmc_work_width
+        self.estimator = (
+            estimator
+            if estimator is not None
+            else make_estimator(self.config.cmc, self.config.cmc_work_width)
         )
         self.motion_failures = 0
         self.reset()
@@ -84,9 +86,7 @@ class AgriSORT(Tracker):
         """IDs given out so far (confirmed tracks)."""
         return self._next_id - 1
 
-    def _motion(
-        self, frame: NDArray[np.uint8] | None, motion: FloatArray | None
-    ) -> tuple[CameraMotion, str]:
+    def _motion(self, frame: NDArray[np.uint8] | None, motion: FloatArray | None) -> tuple[CameraMotion, str]:
         if motion is not None:
             m = np.asarray(motion, dtype=np.float64)
             if m.shape == (2, 3):
@@ -147,7 +147,8 @@ class AgriSORT(Tracker):
             det_boxes = det_boxes.reshape(0, 4)
         if det_boxes.ndim != 2 or det_boxes.shape[1] != 4 or det_boxes.shape[0] != det_scores.shape[0]:
             raise InputError(
-                f"boxes must be (N, 4) with N scores, got boxes {det_boxes.shape} and scores {det_scores.shape}"
+                f"boxes must be (N, 4) with N scores, got boxes {det_boxes.shape} "
+                f"and scores {det_scores.shape}"
             )
         if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
             raise InputError("boxes and scores must be finite numbers")
@@ -188,15 +189,22 @@ class AgriSORT(Tracker):
         if cfg.refine_motion:
             reliable = first[confirmed[first] & (self._misses[first] == 0)]
             if len(reliable) >= 3:
-                residual = np.median(xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0)
+                residual = np.median(
+                    xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0
+                )
                 rest = np.flatnonzero(match_det < 0)
                 kf.shift(rest, residual)
                 t_boxes[rest] = _cxcywh_to_xyxy(kf.x[rest])
         if cfg.low_score_pass:
-            run_pass(np.flatnonzero(active & confirmed & (match_det < 0)), np.flatnonzero(det_free & ~high),
-                     cfg.low_iou_threshold)
+            run_pass(
+                np.flatnonzero(active & confirmed & (match_det < 0)),
+                np.flatnonzero(det_free & ~high),
+                cfg.low_iou_threshold,
+            )
         if cfg.world_memory:
-            run_pass(np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou)
+            run_pass(
+                np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou
+            )
 
         matched = np.flatnonzero(match_det >= 0)
         kf.update(matched, xyxy_to_cxcywh(d_boxes[match_det[matched]]), dt)
@@ -277,7 +285,11 @@ class AgriSORT(Tracker):
         return np.clip(boxes, 0.0, [w, h, w, h])
 
     def _report(
-        self, frame_index: int, track_det: NDArray[np.int64], cam: CameraMotion, source: str,
+        self,
+        frame_index: int,
+        track_det: NDArray[np.int64],
+        cam: CameraMotion,
+        source: str,
         backfill: list[BackfilledBox],
     ) -> Tracks:
         cfg = self.config

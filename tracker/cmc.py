@@ -95,7 +95,6 @@ class MotionEstimator(ABC):
         self.ransac_px = float(ransac_px)
         self.overexposed = float(overexposed)
         self._scale = 1.0
-        self.partial = False
 
     def reset(self) -> None:
         """Forget the previous frame."""
@@ -126,11 +125,14 @@ class MotionEstimator(ABC):
             # shrinking first and converting the small image is cheaper than the other way round
             self._scale = self.work_width / w
             h = max(1, round(frame.shape[0] * self._scale))
-            small = cv2.resize(frame, (self.work_width, h), interpolation=cv2.INTER_AREA)
+            small = np.asarray(
+                cv2.resize(frame, (self.work_width, h), interpolation=cv2.INTER_AREA), np.uint8
+            )
         else:
             self._scale = 1.0
         if small.ndim == 3:
-            small = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY if small.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+            code = cv2.COLOR_BGR2GRAY if small.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+            small = np.asarray(cv2.cvtColor(small, code), np.uint8)
         return np.ascontiguousarray(small)
 
     def estimate(self, frame: Image) -> CameraMotion:
@@ -149,18 +151,24 @@ class MotionEstimator(ABC):
         s_inv = np.diag([1.0 / self._scale, 1.0 / self._scale, 1.0])
         return CameraMotion(s_inv @ motion.matrix @ s, True, motion.reason, motion.inliers)
 
-    def _fit(self, src: NDArray[np.float32], dst: NDArray[np.float32]) -> tuple[CameraMotion, NDArray[np.bool_]]:
+    def _fit(
+        self, src: NDArray[np.float32], dst: NDArray[np.float32]
+    ) -> tuple[CameraMotion, NDArray[np.bool_]]:
         """Robustly fit the model to correspondences; returns the motion and the inlier mask."""
         none = np.zeros(len(src), dtype=bool)
         if len(src) < self.min_inliers:
             return CameraMotion.identity(f"too few correspondences ({len(src)})"), none
         if self.model == "affine":
-            fit = cv2.estimateAffinePartial2D if self.partial else cv2.estimateAffine2D
-            m, inl = fit(
-                src, dst, method=cv2.RANSAC, ransacReprojThreshold=self.ransac_px,
-                maxIters=500, confidence=0.995, refineIters=10,
+            m, inl = cv2.estimateAffine2D(
+                src,
+                dst,
+                method=cv2.RANSAC,
+                ransacReprojThreshold=self.ransac_px,
+                maxIters=500,
+                confidence=0.995,
+                refineIters=10,
             )
-            matrix = None if m is None else np.vstack([m, [0.0, 0.0, 1.0]])
+            matrix: FloatArray | None = None if m is None else np.vstack([m, [0.0, 0.0, 1.0]])
         else:
             m, inl = cv2.findHomography(src, dst, cv2.RANSAC, self.ransac_px, maxIters=500, confidence=0.995)
             matrix = None if m is None or abs(m[2, 2]) < 1e-12 else m / m[2, 2]
@@ -223,7 +231,9 @@ class LKEstimator(MotionEstimator):
     ) -> None:
         super().__init__(model, **kwargs)  # type: ignore[arg-type]
         if max_corners < 3 or not 0.0 < detect_scale <= 1.0 or win_size < 3 or levels < 0:
-            raise ConfigError("max_corners >= 3, 0 < detect_scale <= 1, win_size >= 3 and levels >= 0 are needed")
+            raise ConfigError(
+                "max_corners >= 3, 0 < detect_scale <= 1, win_size >= 3 and levels >= 0 are needed"
+            )
         self.detect_scale = float(detect_scale)
         self.grid = grid
         # detect more corners than needed so that every cell of the grid can get its share
@@ -247,34 +257,52 @@ class LKEstimator(MotionEstimator):
 
     def _flow(
         self, prev: Image, gray: Image, pts: NDArray[np.float32], guess: FloatArray | None
-    ) -> tuple[CameraMotion, NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
+    ) -> tuple[CameraMotion, NDArray[np.float32], NDArray[np.bool_]]:
         """Track ``pts`` from ``prev`` into ``gray`` (starting from where ``guess`` puts them) and fit."""
         win = (self.win_size, self.win_size)
         if guess is None:
             nxt, status, _err = cv2.calcOpticalFlowPyrLK(
-                prev, gray, pts, None, winSize=win, maxLevel=self.levels, criteria=self._criteria,
+                prev,
+                gray,
+                pts,
+                None,
+                winSize=win,
+                maxLevel=self.levels,
+                criteria=self._criteria,
             )
         else:
-            start = cv2.transform(pts, guess[:2]) if guess[2, 0] == 0 and guess[2, 1] == 0 \
+            start = (
+                cv2.transform(pts, guess[:2])
+                if guess[2, 0] == 0 and guess[2, 1] == 0
                 else cv2.perspectiveTransform(pts, guess)
+            )
             nxt, status, _err = cv2.calcOpticalFlowPyrLK(
-                prev, gray, pts, start.astype(np.float32), winSize=win, maxLevel=self.levels,
-                criteria=self._criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                prev,
+                gray,
+                pts,
+                start.astype(np.float32),
+                winSize=win,
+                maxLevel=self.levels,
+                criteria=self._criteria,
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
             )
         good = status.ravel() == 1
         src, dst = pts[good].reshape(-1, 2), nxt[good].reshape(-1, 2)
         motion, inliers = self._fit(src, dst)
-        return motion, src, dst, inliers
+        return motion, dst, inliers
 
     def _corners(self, gray: Image) -> NDArray[np.float32]:
         f = self.detect_scale
         small = gray
         if f < 1.0:
             size = (max(1, round(gray.shape[1] * f)), max(1, round(gray.shape[0] * f)))
-            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+            small = np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
         pts = cv2.goodFeaturesToTrack(
-            small, maxCorners=self.max_corners * self.gftt_factor, qualityLevel=self.quality,
-            minDistance=max(1.0, self.min_distance * f), blockSize=3,
+            small,
+            maxCorners=self.max_corners * self.gftt_factor,
+            qualityLevel=self.quality,
+            minDistance=max(1.0, self.min_distance * f),
+            blockSize=3,
         )
         if pts is None:
             return np.zeros((0, 1, 2), np.float32)
@@ -282,7 +310,9 @@ class LKEstimator(MotionEstimator):
         if self.grid:
             gx, gy = self.grid
             h, w = small.shape[:2]
-            cell = (pts[:, 0] * gx / w).astype(int).clip(0, gx - 1) + gx * (pts[:, 1] * gy / h).astype(int).clip(0, gy - 1)
+            cell = (pts[:, 0] * gx / w).astype(int).clip(0, gx - 1) + gx * (pts[:, 1] * gy / h).astype(
+                int
+            ).clip(0, gy - 1)
             # gftt sorts by corner strength: keep the strongest few in each cell
             order = np.argsort(cell, kind="stable")
             c = cell[order]
@@ -309,10 +339,10 @@ class LKEstimator(MotionEstimator):
         if len(pts) < self.min_inliers:
             self._pts = None
             return CameraMotion.identity(f"too few corners ({len(pts)})")
-        motion, src, dst, inliers = self._flow(prev, gray, pts, self._guess)
+        motion, dst, inliers = self._flow(prev, gray, pts, self._guess)
         if not motion.ok and self._guess is not None:
             # the camera changed course: try again from no motion
-            motion, src, dst, inliers = self._flow(prev, gray, pts, None)
+            motion, dst, inliers = self._flow(prev, gray, pts, None)
         self._guess = motion.matrix if motion.ok else None
         # re-use the inliers, now at their positions in this frame, as next frame's corners
         self._pts = dst[inliers].reshape(-1, 1, 2) if motion.ok else None
@@ -329,12 +359,14 @@ class ORBEstimator(MotionEstimator):
         **kwargs: Passed to :class:`MotionEstimator`.
     """
 
-    def __init__(self, model: str = "affine", n_features: int = 1000, ratio: float = 0.8, **kwargs: float) -> None:
+    def __init__(
+        self, model: str = "affine", n_features: int = 1000, ratio: float = 0.8, **kwargs: float
+    ) -> None:
         kwargs.setdefault("ransac_px", 2.0)
         super().__init__(model, **kwargs)  # type: ignore[arg-type]
         self.n_features = int(n_features)
         self.ratio = float(ratio)
-        self._orb = cv2.ORB_create(nfeatures=self.n_features, fastThreshold=10)
+        self._orb = cv2.ORB.create(nfeatures=self.n_features, fastThreshold=10)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self._prev: tuple[NDArray[np.float32], NDArray[np.uint8]] | None = None
 
@@ -348,7 +380,7 @@ class ORBEstimator(MotionEstimator):
             self._prev = None
             return CameraMotion.identity("too few corners (0)")
         pts = np.array([k.pt for k in kps], np.float32)
-        self._prev = (pts, desc)
+        self._prev = (pts, np.asarray(desc, np.uint8))
         if prev is None:
             return CameraMotion.identity("first frame")
         if float(gray.mean()) > self.overexposed:

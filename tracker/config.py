@@ -77,7 +77,9 @@ class TrackerConfig:
         if self.fps <= 0:
             raise ConfigError(f"fps must be positive, got {self.fps}")
         if self.cmc not in CMC_METHODS:
-            raise ConfigError(f"unknown camera-motion method {self.cmc!r}; choose one of {', '.join(CMC_METHODS)}")
+            raise ConfigError(
+                f"unknown camera-motion method {self.cmc!r}; choose one of {', '.join(CMC_METHODS)}"
+            )
         if self.cmc_fallback not in ("identity", "last"):
             raise ConfigError(f"cmc_fallback must be 'identity' or 'last', got {self.cmc_fallback!r}")
         for name in ("iou_threshold", "low_iou_threshold", "memory_iou", "min_visible"):
