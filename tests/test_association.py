@@ -142,7 +142,9 @@ ASSIGN_CASES = {
     "more-tracks-than-detections": Case([A, B, C, D], [box(201, 1, 10, 10)], 0.3, {(2, 0)}),
     # a zero-overlap pair is never matched, even with a zero gate
     "zero-overlap-threshold-0": Case([A], [box(10, 0, 10, 10)], 0.0, set()),
-    "zero-overlap-beside-a-match-threshold-0": Case([A, B], [box(100, 0, 10, 10), box(50, 50, 5, 5)], 0.0, {(1, 0)}),
+    "zero-overlap-beside-a-match-threshold-0": Case(
+        [A, B], [box(100, 0, 10, 10), box(50, 50, 5, 5)], 0.0, {(1, 0)}
+    ),
     # IoU 50/150 = 0.333 is below a 0.4 gate
     "below-gate": Case([A], [box(5, 0, 10, 10)], 0.4, set()),
     "at-gate": Case([A], [box(5, 0, 10, 10)], 50 / 150, {(0, 0)}),
@@ -238,3 +240,11 @@ def test_gate_is_respected_for_every_threshold() -> None:
         for r in res.unmatched_rows:
             for c in res.unmatched_cols:
                 assert sim[r, c] < threshold or sim[r, c] == 0
+
+
+def test_assign_maximises_total_similarity_as_documented() -> None:
+    # one strong pair (0.9) against two weak ones (0.3 + 0.3 = 0.6), all above the gate
+    sim = np.array([[0.9, 0.3], [0.3, 0.0]])
+    res = assign(sim, 0.2)
+    assert sim[res.rows, res.cols].sum() == pytest.approx(0.9)
+    assert pairs(res.rows, res.cols) == {(0, 0)}

@@ -54,7 +54,9 @@ def about_centre(angle_deg: float = 0.0, scale: float = 1.0, w: int = W, h: int 
 
 def mild_homography(w: int = W, h: int = H) -> np.ndarray:
     # a slight perspective tilt (about 2 % across the image) plus a small translation
-    return translation(4.0, 2.0) @ np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [16.0 / w**2, 8.0 / h**2 / 2, 1.0]])
+    return translation(4.0, 2.0) @ np.array(
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [16.0 / w**2, 8.0 / h**2 / 2, 1.0]]
+    )
 
 
 def warp(img: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -70,7 +72,9 @@ def map_points(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def grid(w: int, h: int, margin: float = 0.1) -> np.ndarray:
-    gx, gy = np.meshgrid(np.linspace(margin * w, (1 - margin) * w, 9), np.linspace(margin * h, (1 - margin) * h, 6))
+    gx, gy = np.meshgrid(
+        np.linspace(margin * w, (1 - margin) * w, 9), np.linspace(margin * h, (1 - margin) * h, 6)
+    )
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
@@ -105,7 +109,9 @@ SYNTHETIC_CASES = [
 
 
 @pytest.mark.parametrize(("method", "name", "truth"), SYNTHETIC_CASES)
-def test_estimator_recovers_known_warp(method: str, name: str, truth: np.ndarray, texture: np.ndarray) -> None:
+def test_estimator_recovers_known_warp(
+    method: str, name: str, truth: np.ndarray, texture: np.ndarray
+) -> None:
     est = make_estimator(method)
     first = est.estimate(texture)
     assert not first.ok
@@ -138,6 +144,51 @@ def test_estimate_chains_over_three_frames(method: str, texture: np.ndarray) -> 
     tol = tolerance(method, W)
     # the second estimate is frame1 -> frame2, not frame0 -> frame2
     assert grid_error(m2.matrix, step2, W, H) < tol
+
+
+# frame-to-frame camera paths (x shifts in px, y a third of x): the LK estimators start from the
+# last motion, so stops, reversals (a U-turn along the row) and speed changes must still be right
+CAMERA_PATHS = {
+    "steady-pan-30": [30.0, 30.0, 30.0, 30.0],
+    "fast-pan-60": [60.0, 60.0, 60.0],
+    "pan-then-stop": [30.0, 30.0, 0.0, 0.0],
+    "u-turn": [30.0, 30.0, -30.0, -30.0],
+    "fast-u-turn": [60.0, 60.0, -60.0, -60.0],
+    "accelerate": [5.0, 10.0, 20.0, 40.0],
+    "jitter": [3.0, -2.0, 4.0, -3.0],
+}
+
+
+@pytest.mark.parametrize("path", list(CAMERA_PATHS), ids=list(CAMERA_PATHS))
+@pytest.mark.parametrize("method", ESTIMATING, ids=ESTIMATING)
+def test_camera_path_every_step_recovered(method: str, path: str, texture: np.ndarray) -> None:
+    est = make_estimator(method)
+    est.estimate(texture)
+    total = np.eye(3)
+    tol = tolerance(method, W)
+    for k, tx in enumerate(CAMERA_PATHS[path]):
+        step = translation(tx, tx / 3)
+        total = step @ total
+        motion = est.estimate(warp(texture, total))
+        assert motion.ok, f"step {k}: {motion.reason}"
+        err = grid_error(motion.matrix, step, W, H)
+        assert err < tol, f"step {k} ({tx} px): mean grid error {err:.3f} px"
+
+
+@pytest.mark.parametrize("method", ESTIMATING, ids=ESTIMATING)
+def test_beyond_range_pan_fails_rather_than_lies(method: str, texture: np.ndarray) -> None:
+    # 120 px per frame at 1280 wide is past the LK pyramid's reach: either right or a failure
+    est = make_estimator(method)
+    est.estimate(texture)
+    total = np.eye(3)
+    for _ in range(3):
+        step = translation(120.0, 0.0)
+        total = step @ total
+        motion = est.estimate(warp(texture, total))
+        if motion.ok:
+            assert grid_error(motion.matrix, step, W, H) < tolerance(method, W)
+        else:
+            np.testing.assert_array_equal(motion.matrix, np.eye(3))
 
 
 @pytest.mark.parametrize("method", ESTIMATING, ids=ESTIMATING)

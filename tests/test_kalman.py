@@ -149,7 +149,9 @@ def test_predict_on_empty_filter_is_a_no_op() -> None:
 
 def test_predict_rotation_rotates_covariance() -> None:
     theta = np.deg2rad(90.0)
-    rot = np.array([[np.cos(theta), -np.sin(theta), 0.0], [np.sin(theta), np.cos(theta), 0.0], [0.0, 0.0, 1.0]])
+    rot = np.array(
+        [[np.cos(theta), -np.sin(theta), 0.0], [np.sin(theta), np.cos(theta), 0.0], [0.0, 0.0, 1.0]]
+    )
     kf = filter_with(BOXES[:1])
     kf.p[0] = np.diag([4.0, 1.0, 2.0, 3.0])
     kf.predict(rot, 1.0, scale_size=False)

@@ -17,6 +17,9 @@ __all__ = ["AgriSORT"]
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+# seconds summed frame by frame carry rounding error: 60 * (1 / 30) > 2.0
+_EPS = 1e-6
+
 
 def _cxcywh_to_xyxy(x: FloatArray) -> FloatArray:
     half = x[:, 2:] / 2
@@ -153,6 +156,8 @@ class AgriSORT(Tracker):
         if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
             raise InputError("boxes and scores must be finite numbers")
         if frame is not None:
+            if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
+                raise InputError("frame must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4)")
             self._size = (int(frame.shape[1]), int(frame.shape[0]))
         elif image_size is not None:
             self._size = (int(image_size[0]), int(image_size[1]))
@@ -172,7 +177,7 @@ class AgriSORT(Tracker):
         t_boxes = _cxcywh_to_xyxy(kf.x)
         visible = _visible_fraction(t_boxes, self._size)
         confirmed = self._id > 0
-        active = (~confirmed) | ((self._since <= cfg.max_coast_s) & (visible >= cfg.min_visible))
+        active = (~confirmed) | ((self._since <= cfg.max_coast_s + _EPS) & (visible >= cfg.min_visible))
         match_det = np.full(n_tracks, -1, np.intp)
         det_free = np.ones(n_dets, bool)
         high = d_scores >= cfg.high_score if cfg.low_score_pass else np.ones(n_dets, bool)
@@ -264,10 +269,10 @@ class AgriSORT(Tracker):
         # drop tentative tracks that missed too often, and confirmed ones past their time
         drop = (self._id == 0) & (self._misses > cfg.tentative_max_misses)
         if cfg.world_memory:
-            drop |= (self._id > 0) & (self._since > cfg.memory_s)
+            drop |= (self._id > 0) & (self._since > cfg.memory_s + _EPS)
         else:
             vis = _visible_fraction(_cxcywh_to_xyxy(x), self._size)
-            drop |= (self._id > 0) & ((self._since > cfg.max_coast_s) | (vis < cfg.min_visible))
+            drop |= (self._id > 0) & ((self._since > cfg.max_coast_s + _EPS) | (vis < cfg.min_visible))
         if drop.any():
             for key in self._key[drop & (self._id == 0)]:
                 self._history.pop(int(key), None)
@@ -296,7 +301,7 @@ class AgriSORT(Tracker):
         boxes = _cxcywh_to_xyxy(self._kf.x)
         vis = _visible_fraction(boxes, self._size)
         matched = track_det >= 0
-        show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | (self._since <= cfg.max_coast_s))
+        show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | (self._since <= cfg.max_coast_s + _EPS))
         idx = np.flatnonzero(show)
         order = idx[np.argsort(self._id[idx], kind="stable")]
         return Tracks(

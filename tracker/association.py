@@ -90,11 +90,13 @@ def assign(similarity: FloatArray, threshold: float) -> Assignment:
         empty = np.zeros(0, dtype=np.intp)
         return Assignment(empty, empty.copy(), np.arange(n, dtype=np.intp), np.arange(m, dtype=np.intp))
     allowed = (sim >= threshold) & (sim > 0)
-    # pairs outside the gate cost more than any allowed pair can, so they never displace one
-    cost = np.where(allowed, -sim, 1.0)
+    # pairs outside the gate count as no similarity at all: the total IoU of the kept matches is maximal
+    cost = np.where(allowed, -sim, 0.0)
     rows, cols = linear_sum_assignment(cost)
     ok = allowed[rows, cols]
     rows, cols = rows[ok].astype(np.intp), cols[ok].astype(np.intp)
-    free_rows = np.setdiff1d(np.arange(n), rows).astype(np.intp)
-    free_cols = np.setdiff1d(np.arange(m), cols).astype(np.intp)
-    return Assignment(rows, cols, free_rows, free_cols)
+    row_free = np.ones(n, bool)
+    row_free[rows] = False
+    col_free = np.ones(m, bool)
+    col_free[cols] = False
+    return Assignment(rows, cols, np.flatnonzero(row_free), np.flatnonzero(col_free))
