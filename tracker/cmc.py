@@ -329,7 +329,7 @@ class LKEstimator(MotionEstimator):
             self._pts = None
             self._guess = None
             return CameraMotion.identity("first frame")
-        if float(gray.mean()) > self.overexposed:
+        if cv2.mean(gray)[0] > self.overexposed:
             self._pts = None
             self._guess = None
             return CameraMotion.identity("over-exposed frame")
@@ -383,7 +383,7 @@ class ORBEstimator(MotionEstimator):
         self._prev = (pts, np.asarray(desc, np.uint8))
         if prev is None:
             return CameraMotion.identity("first frame")
-        if float(gray.mean()) > self.overexposed:
+        if cv2.mean(gray)[0] > self.overexposed:
             return CameraMotion.identity("over-exposed frame")
         prev_pts, prev_desc = prev
         if len(prev_desc) < 2 or len(desc) < 2:
