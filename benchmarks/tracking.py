@@ -74,6 +74,11 @@ def render(shared: Path, cache: Path) -> None:
     tmp.rename(cache)
 
 
+def slug(name: str) -> str:
+    """A tracker's name as a folder name."""
+    return name.replace(" ", "_").replace("(", "").replace(")", "")
+
+
 def load_frames(info: SequenceInfo) -> list[np.ndarray]:
     frames = []
     for p in frame_paths(info):
@@ -185,9 +190,7 @@ def main() -> None:
         dets = read_detections(info.path / "det" / "det.txt", info.length)
         for name, run in runners.items():
             rows, spent = run(info, frames, dets)
-            write_results(
-                results / name.replace(" ", "_").replace("(", "").replace(")", "") / f"{info.name}.txt", rows
-            )
+            write_results(results / slug(name) / f"{info.name}.txt", rows)
             timing[name][0] += spent
             timing[name][1] += len(frames)
             print(f"  {info.name}: {name}: {len(frames) / spent:.1f} frames/s", file=sys.stderr, flush=True)
@@ -200,9 +203,7 @@ def main() -> None:
 
     reports: dict[str, EvalReport] = {}
     for name in runners:
-        reports[name] = evaluate(
-            args.cache, results / name.replace(" ", "_").replace("(", "").replace(")", "")
-        )
+        reports[name] = evaluate(args.cache, results / slug(name))
 
     print(
         f"\nTracking on vinesim bench.json, COMBINED ({sum(i.length for i in infos)} frames, "
