@@ -7,7 +7,7 @@ from numpy.typing import NDArray
 
 from tracker.association import assign, iou_matrix, xyxy_to_cxcywh
 from tracker.base import BackfilledBox, Tracker, Tracks
-from tracker.cmc import CameraMotion, MotionEstimator, make_estimator
+from tracker.cmc import CameraMotion, MotionEstimator, check_frame, make_estimator
 from tracker.config import TrackerConfig
 from tracker.errors import InputError
 from tracker.kalman import BoxKalmanFilter
@@ -156,8 +156,7 @@ class AgriSORT(Tracker):
         if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
             raise InputError("boxes and scores must be finite numbers")
         if frame is not None:
-            if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
-                raise InputError("frame must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4)")
+            check_frame(frame)
             self._size = (int(frame.shape[1]), int(frame.shape[0]))
         elif image_size is not None:
             self._size = (int(image_size[0]), int(image_size[1]))

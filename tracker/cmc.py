@@ -35,6 +35,7 @@ __all__ = [
     "LKEstimator",
     "MotionEstimator",
     "ORBEstimator",
+    "check_frame",
     "make_estimator",
 ]
 
@@ -42,6 +43,14 @@ CMC_METHODS = ("lk-affine", "orb-affine", "lk-homography", "orb-homography", "no
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
+
+
+def check_frame(frame: object) -> None:
+    """Raise :class:`InputError` unless ``frame`` is a grey, BGR or BGRA uint8 image."""
+    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
+        raise InputError("frame must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4)")
+    if frame.ndim == 3 and frame.shape[2] not in (3, 4):
+        raise InputError(f"frame must have 3 (BGR) or 4 (BGRA) channels, got {frame.shape[2]}")
 
 
 @dataclass(frozen=True)
@@ -115,10 +124,7 @@ class MotionEstimator(ABC):
         Returns:
             The grey image at the working resolution.
         """
-        if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
-            raise InputError("frame must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4)")
-        if frame.ndim == 3 and frame.shape[2] not in (3, 4):
-            raise InputError(f"frame must have 3 (BGR) or 4 (BGRA) channels, got {frame.shape[2]}")
+        check_frame(frame)
         w = frame.shape[1]
         small = frame
         if self.work_width and w > self.work_width:
