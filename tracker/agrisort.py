@@ -84,6 +84,10 @@ class AgriSORT(Tracker):
         self._size: tuple[int, int] | None = None
         self.motion_failures = 0
 
+    def _past(self, seconds: float) -> NDArray[np.bool_]:
+        """Tracks unmatched for longer than ``seconds`` (frame-by-frame sums of dt carry rounding error)."""
+        return self._since > seconds + _EPS
+
     @property
     def track_count(self) -> int:
         """IDs given out so far (confirmed tracks)."""
@@ -176,7 +180,7 @@ class AgriSORT(Tracker):
         t_boxes = _cxcywh_to_xyxy(kf.x)
         visible = _visible_fraction(t_boxes, self._size)
         confirmed = self._id > 0
-        active = (~confirmed) | ((self._since <= cfg.max_coast_s + _EPS) & (visible >= cfg.min_visible))
+        active = (~confirmed) | (~self._past(cfg.max_coast_s) & (visible >= cfg.min_visible))
         match_det = np.full(n_tracks, -1, np.intp)
         det_free = np.ones(n_dets, bool)
         high = d_scores >= cfg.high_score if cfg.low_score_pass else np.ones(n_dets, bool)
@@ -268,10 +272,10 @@ class AgriSORT(Tracker):
         # drop tentative tracks that missed too often, and confirmed ones past their time
         drop = (self._id == 0) & (self._misses > cfg.tentative_max_misses)
         if cfg.world_memory:
-            drop |= (self._id > 0) & (self._since > cfg.memory_s + _EPS)
+            drop |= (self._id > 0) & self._past(cfg.memory_s)
         else:
             vis = _visible_fraction(_cxcywh_to_xyxy(x), self._size)
-            drop |= (self._id > 0) & ((self._since > cfg.max_coast_s + _EPS) | (vis < cfg.min_visible))
+            drop |= (self._id > 0) & (self._past(cfg.max_coast_s) | (vis < cfg.min_visible))
         if drop.any():
             for key in self._key[drop & (self._id == 0)]:
                 self._history.pop(int(key), None)
@@ -300,7 +304,7 @@ class AgriSORT(Tracker):
         boxes = _cxcywh_to_xyxy(self._kf.x)
         vis = _visible_fraction(boxes, self._size)
         matched = track_det >= 0
-        show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | (self._since <= cfg.max_coast_s + _EPS))
+        show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | ~self._past(cfg.max_coast_s))
         idx = np.flatnonzero(show)
         order = idx[np.argsort(self._id[idx], kind="stable")]
         return Tracks(
