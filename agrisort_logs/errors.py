@@ -7,9 +7,14 @@ can catch that one class and print its one-line message.
 __all__ = [
     "AgrisortLogsError",
     "DetectionFileError",
+    "EncodingError",
     "EvaluationError",
+    "FrameError",
+    "MessageError",
     "OutputError",
+    "RecordingError",
     "SequenceError",
+    "TopicError",
     "UsageError",
 ]
 
@@ -36,3 +41,23 @@ class DetectionFileError(AgrisortLogsError):
 
 class OutputError(AgrisortLogsError):
     """An output file cannot be written."""
+
+
+class RecordingError(AgrisortLogsError):
+    """A recording (MCAP file, ROS 2 bag folder or ROS 1 bag) is missing, unreadable or malformed."""
+
+
+class TopicError(AgrisortLogsError):
+    """A topic asked for is not in the recording, or no suitable topic can be found."""
+
+
+class EncodingError(AgrisortLogsError):
+    """An image topic uses an encoding or format this tool cannot decode."""
+
+
+class FrameError(AgrisortLogsError):
+    """One frame cannot be decoded (corrupt data); the run skips it and counts it."""
+
+
+class MessageError(AgrisortLogsError):
+    """A message cannot be deserialised or serialised with the known message definitions."""

@@ -93,7 +93,9 @@ class AgriSORT(Tracker):
         """IDs given out so far (confirmed tracks)."""
         return self._next_id - 1
 
-    def _motion(self, frame: NDArray[np.uint8] | None, motion: FloatArray | None) -> tuple[CameraMotion, str]:
+    def _motion(
+        self, frame: NDArray[np.uint8] | None, motion: FloatArray | None, scale: float = 1.0
+    ) -> tuple[CameraMotion, str]:
         if motion is not None:
             m = np.asarray(motion, dtype=np.float64)
             if m.shape == (2, 3):
@@ -106,6 +108,11 @@ class AgriSORT(Tracker):
         if frame is None:
             return CameraMotion.identity("no frame"), "none"
         est = self.estimator.estimate(frame)
+        if est.ok and scale != 1.0:
+            # the frame was decoded smaller than the image the boxes refer to
+            s = np.diag([scale, scale, 1.0])
+            s_inv = np.diag([1.0 / scale, 1.0 / scale, 1.0])
+            est = CameraMotion(s_inv @ est.matrix @ s, True, est.reason, est.inliers)
         if est.ok:
             self._last_good = est.matrix
             return est, "estimate"
@@ -142,7 +149,9 @@ class AgriSORT(Tracker):
             timestamp: The frame's time in seconds; dt comes from consecutive stamps
                 (1 / fps without them).
             motion: A known previous->current 3x3 (or 2x3) transform, used instead of estimating.
-            image_size: (width, height) when no frame is given, for clipping and visibility.
+            image_size: (width, height) of the image the boxes refer to, for clipping and
+                visibility. Needed when no frame is given; when the frame is smaller (decoded at
+                a reduced size, say), the motion estimated on it is scaled up to these pixels.
 
         Returns:
             The tracks reported in this frame.
@@ -159,13 +168,19 @@ class AgriSORT(Tracker):
             )
         if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
             raise InputError("boxes and scores must be finite numbers")
+        scale = 1.0
+        if image_size is not None:
+            if image_size[0] <= 0 or image_size[1] <= 0:
+                raise InputError(f"image_size must be positive, got {image_size}")
+            self._size = (int(image_size[0]), int(image_size[1]))
         if frame is not None:
             check_frame(frame)
-            self._size = (int(frame.shape[1]), int(frame.shape[0]))
-        elif image_size is not None:
-            self._size = (int(image_size[0]), int(image_size[1]))
+            if image_size is None:
+                self._size = (int(frame.shape[1]), int(frame.shape[0]))
+            else:
+                scale = frame.shape[1] / self._size[0]
         dt = self._dt(timestamp)
-        cam, source = self._motion(frame, motion)
+        cam, source = self._motion(frame, motion, scale)
         frame_index = self._frame_index
         self._frame_index += 1
 
