@@ -93,6 +93,11 @@ class AgriSORT(Tracker):
         """IDs given out so far (confirmed tracks)."""
         return self._next_id - 1
 
+    @property
+    def frame_count(self) -> int:
+        """Frames given to :meth:`update` so far (the next frame's ``Tracks.frame_index``)."""
+        return self._frame_index
+
     def _motion(
         self, frame: NDArray[np.uint8] | None, motion: FloatArray | None, scale: float = 1.0
     ) -> tuple[CameraMotion, str]:

@@ -1,0 +1,162 @@
+"""What every recording reader gives: topics, raw messages in log-time order, attachments, metadata."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+__all__ = ["Attachment", "Damage", "RawMessage", "Recording", "TopicInfo", "normalise_type"]
+
+
+def normalise_type(name: str) -> str:
+    """Give a message type name the ROS 2 form ``pkg/msg/Type``.
+
+    ``pkg/Type`` (ROS 1, or a ROS 2 schema written without the ``/msg/`` infix) becomes
+    ``pkg/msg/Type``; names that already have three parts, or a single part, are kept.
+    """
+    parts = name.split("/")
+    if len(parts) == 2 and all(parts):
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One channel (MCAP) or connection (bag) of a recording.
+
+    Attributes:
+        id: The channel or connection id, unique in the recording.
+        topic: Topic name.
+        msgtype: Message type in the ``pkg/msg/Type`` form.
+        schema_name: The type name exactly as the file spells it.
+        encoding: Message encoding: ``cdr`` (ROS 2), ``ros1``, ``json``, ``protobuf``...
+        schema_encoding: ``ros2msg``, ``ros2idl``, ``ros1msg``, ``protobuf``... or "" when unknown.
+        definition: The schema data (message definition text for ROS), possibly empty.
+        md5: The ROS 1 md5sum ("" elsewhere).
+        count: Messages on the topic, or None when the file does not say.
+        metadata: Channel metadata (MCAP) or connection header fields (ROS 1).
+        schema_id: The schema id in the input MCAP (0 for none), for a faithful copy.
+    """
+
+    id: int
+    topic: str
+    msgtype: str
+    schema_name: str
+    encoding: str
+    schema_encoding: str = ""
+    definition: bytes = b""
+    md5: str = ""
+    count: int | None = None
+    metadata: dict[str, str] = field(default_factory=dict)
+    schema_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    """One message as stored: its bytes are never decoded or changed here.
+
+    Attributes:
+        topic_id: The :class:`TopicInfo` id it belongs to.
+        log_time: Log (receive) time in nanoseconds.
+        publish_time: Publish time in nanoseconds (the log time where the format has none).
+        sequence: MCAP sequence number (0 where the format has none).
+        data: The serialised message.
+    """
+
+    topic_id: int
+    log_time: int
+    publish_time: int
+    sequence: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """An MCAP attachment (a calibration file, a map...)."""
+
+    name: str
+    media_type: str
+    log_time: int
+    create_time: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A part of a recording that could not be read.
+
+    Attributes:
+        offset: Byte offset in the file where the damage starts (-1 when unknown).
+        reason: What was wrong, in words.
+        truncated: True when the file ends there (cut off mid-write).
+    """
+
+    offset: int
+    reason: str
+    truncated: bool
+
+
+class Recording(ABC):
+    """An open recording. Use as a context manager; the input file is only ever read.
+
+    Attributes:
+        path: The recording as given (file or bag folder).
+        kind: ``mcap``, ``ros2-mcap``, ``ros2-db3`` or ``ros1``.
+        ros_version: 1 or 2 (what the annotated output will be).
+        profile: The MCAP profile ("" for bags).
+        damage: What could not be read, filled as reading goes on (and up front where a file has no index).
+    """
+
+    path: Path
+    kind: str
+    ros_version: int
+    profile: str = ""
+
+    def __init__(self) -> None:
+        self.damage: list[Damage] = []
+
+    @property
+    def truncated(self) -> bool:
+        """True when the recording was cut off (or damaged) and not every message could be read."""
+        return bool(self.damage)
+
+    @property
+    @abstractmethod
+    def topics(self) -> dict[int, TopicInfo]:
+        """The topics, by id."""
+
+    @property
+    @abstractmethod
+    def time_range(self) -> tuple[int, int] | None:
+        """(first, last) log time in nanoseconds, or None for an empty recording."""
+
+    @abstractmethod
+    def messages(self, topic_ids: set[int] | None = None) -> Iterator[RawMessage]:
+        """Messages in log-time order (ties in file order), streaming with bounded memory.
+
+        Args:
+            topic_ids: Only these topics (None: all).
+        """
+
+    def attachments(self) -> Iterator[Attachment]:
+        """The attachments, one at a time (none for bags)."""
+        return iter(())
+
+    def metadata(self) -> Iterator[tuple[str, dict[str, str]]]:
+        """The metadata records as (name, key/value map) (none for bags)."""
+        return iter(())
+
+    def close(self) -> None:
+        """Release the file handles."""
+        return None
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

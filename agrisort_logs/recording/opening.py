@@ -1,0 +1,87 @@
+"""Finding out what a path holds and opening it with the right reader."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from agrisort_logs.errors import RecordingError
+from agrisort_logs.recording.bags import RosbagsRecording
+from agrisort_logs.recording.mcapfile import MAGIC, McapRecording
+from agrisort_logs.recording.model import Recording
+from agrisort_logs.recording.sqlite import Db3Recording
+
+__all__ = ["open_recording", "recording_stem"]
+
+_ROS1_MAGIC = b"#ROSBAG V2.0\n"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _magic(path: Path) -> bytes:
+    try:
+        with path.open("rb") as fh:
+            return fh.read(16)
+    except OSError as err:
+        raise RecordingError(f"{path}: cannot open ({err.strerror}); check the path and permissions") from err
+
+
+def _bag_files(folder: Path) -> list[str]:
+    """The storage files that metadata.yaml lists, in order (empty when it lists none)."""
+    meta = folder / "metadata.yaml"
+    if not meta.is_file():
+        return []
+    text = meta.read_text(encoding="utf-8", errors="replace")
+    block = re.search(r"relative_file_paths:\s*\n((?:\s*-\s*.+\n?)+)", text)
+    if not block:
+        return []
+    return [m.strip().strip("'\"") for m in re.findall(r"-\s*(.+)", block.group(1))]
+
+
+def open_recording(path: str | Path) -> Recording:
+    """Open an MCAP file, a ROS 2 bag folder (MCAP or SQLite storage), a ``.db3`` file or a ROS 1 bag.
+
+    Args:
+        path: The recording.
+
+    Returns:
+        The open recording (use it as a context manager).
+
+    Raises:
+        RecordingError: Nothing is there, or it is not a recording this tool reads.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such file or folder; give an .mcap file, a ROS 2 bag folder or a .bag")
+    if p.is_dir():
+        listed = [p / name for name in _bag_files(p)]
+        files = [f for f in listed if f.is_file()] or sorted(p.glob("*.mcap")) + sorted(p.glob("*.db3"))
+        if any(f.suffix not in (".mcap", ".db3") for f in files):
+            raise RecordingError(
+                f"{p}: storage file {files[0].name} is compressed or of an unknown kind; "
+                "decompress the bag (ros2 bag convert) and retry"
+            )
+        if files and all(f.suffix == ".db3" for f in files):
+            return Db3Recording(p, files)
+        mcaps = [f for f in files if f.suffix == ".mcap"]
+        if mcaps:
+            return McapRecording(p, mcaps, kind="ros2-mcap")
+        if listed:
+            raise RecordingError(f"{p}: metadata.yaml lists {listed[0].name}, which is missing; the bag is incomplete")
+        raise RecordingError(f"{p}: folder has no .mcap or .db3 file; give a ROS 2 bag folder")
+    head = _magic(p)
+    if head.startswith(MAGIC):
+        return McapRecording(p)
+    if head.startswith(_ROS1_MAGIC[:9]):
+        return RosbagsRecording(p, "ros1")
+    if head.startswith(_SQLITE_MAGIC):
+        return Db3Recording(p, [p])
+    raise RecordingError(
+        f"{p}: not a recording this tool reads (no MCAP, ROS 1 bag or SQLite magic); "
+        "give an .mcap file, a ROS 2 bag folder or a .bag"
+    )
+
+
+def recording_stem(path: str | Path) -> str:
+    """The name a recording's outputs are filed under: the file's stem or the bag folder's name."""
+    p = Path(path)
+    return p.name if p.is_dir() else p.stem

@@ -1,0 +1,682 @@
+"""A MOT-format sequence (or a stream of frames) to a field recording: MCAP, ROS 2 bag or ROS 1 bag.
+
+The recording carries one image topic (``sensor_msgs/msg/CompressedImage`` or ``sensor_msgs/msg/Image``)
+and, optionally, one ``vision_msgs/msg/Detection2DArray`` topic with each frame's detections, the way a
+robot's camera driver and detector publish them. It is written frame by frame (bounded memory), in
+log-time order, to a temporary name next to the output that is renamed at the end, so the output is
+there whole or not at all.
+"""
+
+from __future__ import annotations
+
+import heapq
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final, Protocol
+
+import cv2
+import numpy as np
+from mcap.exceptions import McapError
+from numpy.typing import NDArray
+from rosbags.interfaces import Connection
+from rosbags.rosbag1 import WriterError as Rosbag1WriterError
+from rosbags.rosbag2 import WriterError as Rosbag2WriterError
+from rosbags.serde import SerdeError
+from rosbags.typesys.base import TypesysError
+from rosbags.typesys.store import Typestore
+
+from agrisort_logs.errors import AgrisortLogsError
+from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
+from agrisort_logs.rosmsgs import DETECTIONS_TYPE, encode_detections, make_typestore, message_definition
+from converters.errors import ConversionError
+
+__all__ = [
+    "COMPRESSED_IMAGE_TYPE",
+    "DEFAULT_START_NS",
+    "FORMATS",
+    "IMAGE_KINDS",
+    "RAW_IMAGE_TYPE",
+    "RecordingInfo",
+    "default_image_topic",
+    "sequence_to_recording",
+    "write_frames_recording",
+]
+
+FORMATS = ("mcap", "ros2-mcap", "ros2-db3", "ros1")
+"""Output formats: a bare ROS 2 MCAP file, ROS 2 bag folders (mcap or sqlite3 storage), a ROS 1 bag."""
+
+IMAGE_KINDS = ("jpeg", "png", "rgb8", "bgr8", "mono8", "rgb8-padded")
+"""Image encodings: compressed (jpeg, png) or raw (rgb8, bgr8, mono8; rgb8-padded has a padded step)."""
+
+COMPRESSED_IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
+RAW_IMAGE_TYPE = "sensor_msgs/msg/Image"
+DEFAULT_START_NS = 1_700_000_000_000_000_000
+"""Header stamp of frame 0 unless told otherwise (2023-11-14T22:13:20Z)."""
+
+ROW_PADDING = 64
+"""Bytes of padding at the end of each row for the ``rgb8-padded`` kind."""
+
+JPEG_QUALITY = 95
+"""Quality of JPEGs this module encodes (frames given as arrays, or non-JPEG files)."""
+
+_ROSBAG2_VERSION: Final = 8  # the oldest rosbags writes; v9 stores QoS as a YAML list, Humble wants a string
+_COMPRESSIONS = {
+    "mcap": ("zstd", "lz4"),
+    "ros2-mcap": ("zstd",),
+    "ros2-db3": ("zstd",),
+    "ros1": ("bz2", "lz4"),
+}
+_WRITE_ERRORS = (
+    OSError,
+    ValueError,
+    AgrisortLogsError,
+    McapError,
+    Rosbag1WriterError,
+    Rosbag2WriterError,
+    SerdeError,
+    TypesysError,
+    cv2.error,
+)
+_RAW_CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1, "rgb8-padded": 3}
+
+Frame = tuple[int, NDArray[np.uint8], NDArray[np.float64], NDArray[np.float64]]
+"""0-based frame index, BGR image (H, W, 3), boxes (N, 4) [x1, y1, x2, y2] in pixels, scores (N,)."""
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """What was written.
+
+    Attributes:
+        path: The recording: a file (mcap, ros1) or a bag folder (ros2-mcap, ros2-db3).
+        fmt: Its format, one of :data:`FORMATS`.
+        image: The image kind, one of :data:`IMAGE_KINDS`.
+        image_topic: The image topic.
+        detections_topic: The detections topic, or None when none was written.
+        frames: Number of image messages written (dropped frames excluded).
+        width: Image width in pixels.
+        height: Image height in pixels.
+        fps: Frame rate the stamps were computed from.
+        start_ns: Header stamp of frame 0, in nanoseconds.
+        bytes: Size of the file, or of all files in the folder.
+    """
+
+    path: Path
+    fmt: str
+    image: str
+    image_topic: str
+    detections_topic: str | None
+    frames: int
+    width: int
+    height: int
+    fps: float
+    start_ns: int
+    bytes: int
+
+
+def default_image_topic(image: str) -> str:
+    """The image topic a camera driver would use for ``image``.
+
+    Args:
+        image: An image kind, one of :data:`IMAGE_KINDS`.
+
+    Returns:
+        ``/camera/color/image_raw/compressed`` for jpeg and png, ``/camera/color/image_raw`` otherwise.
+    """
+    return "/camera/color/image_raw/compressed" if image in ("jpeg", "png") else "/camera/color/image_raw"
+
+
+@dataclass
+class _Frame:
+    """One frame to write: an image file, or a BGR array, with its detections."""
+
+    index: int
+    path: Path | None
+    array: NDArray[np.uint8] | None
+    boxes: NDArray[np.float64]
+    scores: NDArray[np.float64]
+
+    def bgr(self) -> NDArray[np.uint8]:
+        if self.array is not None:
+            return self.array
+        assert self.path is not None
+        img = cv2.imread(str(self.path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ConversionError(f"{self.path}: cannot read or decode the image")
+        return np.asarray(img, dtype=np.uint8)
+
+    def encoded(self, ext: str) -> bytes:
+        """The image as a compressed file: the file's own bytes when it already is one of this type."""
+        if self.path is not None and self.path.suffix.lower() in _SUFFIXES[ext]:
+            try:
+                return self.path.read_bytes()
+            except OSError as err:
+                raise ConversionError(f"{self.path}: cannot read the image ({err})") from err
+        params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if ext == ".jpg" else []
+        ok, buf = cv2.imencode(ext, self.bgr(), params)
+        if not ok:
+            raise ConversionError(f"{self.path or f'frame {self.index}'}: cannot encode the image as {ext}")
+        return bytes(buf)
+
+
+_SUFFIXES = {".jpg": (".jpg", ".jpeg"), ".png": (".png",)}
+
+
+class _Sink(Protocol):
+    def add(self, topic: str, typename: str) -> int: ...
+
+    def write(self, channel: int, log_ns: int, data: bytes) -> None: ...
+
+    def close(self) -> None: ...
+
+    def abort(self) -> None: ...
+
+
+class _McapSink:
+    """A bare ROS 2 MCAP file written with mcap's own writer."""
+
+    def __init__(self, path: Path, store: Typestore, chunk_size: int | None, compression: str | None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        kinds = {None: CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+        self._store = store
+        self._fh = path.open("xb")
+        self._writer = Writer(self._fh, chunk_size=chunk_size or 1024 * 1024, compression=kinds[compression])
+        self._writer.start(profile="ros2", library="agrisort-logs")
+        self._schemas: dict[str, int] = {}
+        self._seq: dict[int, int] = {}
+
+    def add(self, topic: str, typename: str) -> int:
+        if typename not in self._schemas:
+            text, _ = message_definition(self._store, typename, 2)
+            self._schemas[typename] = self._writer.register_schema(
+                name=typename, encoding="ros2msg", data=text.encode()
+            )
+        cid: int = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=self._schemas[typename]
+        )
+        self._seq[cid] = 0
+        return cid
+
+    def write(self, channel: int, log_ns: int, data: bytes) -> None:
+        self._writer.add_message(
+            channel_id=channel, log_time=log_ns, data=data, publish_time=log_ns, sequence=self._seq[channel]
+        )
+        self._seq[channel] += 1
+
+    def close(self) -> None:
+        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._fh.close()
+
+    def abort(self) -> None:
+        self._fh.close()
+
+
+class _Rosbag2Sink:
+    """A ROS 2 bag folder written with rosbags (mcap or sqlite3 storage)."""
+
+    def __init__(self, path: Path, store: Typestore, storage: str, compression: str | None) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self._store = store
+        self._writer = Writer(path, version=_ROSBAG2_VERSION, storage_plugin=plugin)
+        if compression == "zstd":
+            mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.MESSAGE
+            self._writer.set_compression(mode, CompressionFormat.ZSTD)
+        self._writer.open()
+        self._conns: list[Connection] = []
+
+    def add(self, topic: str, typename: str) -> int:
+        conn = self._writer.add_connection(topic, typename, typestore=self._store)
+        self._conns.append(conn)
+        return len(self._conns) - 1
+
+    def write(self, channel: int, log_ns: int, data: bytes) -> None:
+        self._writer.write(self._conns[channel], log_ns, data)
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def abort(self) -> None:
+        self._writer.abort()
+
+
+class _Rosbag1Sink:
+    """A ROS 1 bag written with rosbags."""
+
+    def __init__(self, path: Path, store: Typestore, chunk_size: int | None, compression: str | None) -> None:
+        from rosbags.rosbag1 import Writer
+
+        self._store = store
+        self._writer = Writer(path)
+        if chunk_size is not None:
+            self._writer.chunk_threshold = chunk_size
+        if compression is not None:
+            fmt = {"bz2": Writer.CompressionFormat.BZ2, "lz4": Writer.CompressionFormat.LZ4}[compression]
+            self._writer.set_compression(fmt)
+        self._writer.open()
+        self._conns: list[Connection] = []
+
+    def add(self, topic: str, typename: str) -> int:
+        text, md5 = message_definition(self._store, typename, 1)
+        self._conns.append(self._writer.add_connection(topic, typename, msgdef=text, md5sum=md5))
+        return len(self._conns) - 1
+
+    def write(self, channel: int, log_ns: int, data: bytes) -> None:
+        self._writer.write(self._conns[channel], log_ns, data)
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def abort(self) -> None:
+        self._writer.abort()
+
+
+def _validate(
+    fmt: str,
+    image: str,
+    fps: float,
+    detections_latency_ns: int,
+    chunk_size: int | None,
+    compression: str | None,
+) -> None:
+    if fmt not in FORMATS:
+        raise ConversionError(f"unknown recording format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    if image not in IMAGE_KINDS:
+        raise ConversionError(f"unknown image kind {image!r}; choose one of {', '.join(IMAGE_KINDS)}")
+    if not fps > 0:
+        raise ConversionError(f"the frame rate must be positive, got {fps}")
+    if detections_latency_ns < 0:
+        raise ConversionError(f"detections_latency_ns must be >= 0, got {detections_latency_ns}")
+    if chunk_size is not None and (fmt not in ("mcap", "ros1") or chunk_size <= 0):
+        raise ConversionError(
+            f"chunk_size must be a positive size and is for mcap and ros1 only (fmt {fmt!r})"
+        )
+    if compression is not None and compression not in _COMPRESSIONS[fmt]:
+        raise ConversionError(
+            f"compression {compression!r} is not available for {fmt}; "
+            f"choose None or one of {', '.join(_COMPRESSIONS[fmt])}"
+        )
+
+
+def _check_out(out: Path, fmt: str) -> None:
+    """Refuse to replace anything but a recording of the same kind."""
+    folder = fmt.startswith("ros2-")
+    if out.is_dir() and not (folder and (out / "metadata.yaml").is_file()):
+        raise ConversionError(f"{out}: exists and is a folder that is not a ROS 2 bag; not replacing it")
+    if out.exists() and not out.is_dir() and folder:
+        raise ConversionError(f"{out}: exists and is a file; a {fmt} recording is a folder")
+
+
+def _size(path: Path) -> int:
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size
+
+
+def _install(tmp: Path, out: Path, trash: Path) -> None:
+    """Move the finished recording ``tmp`` to ``out``, replacing an old one (moved into ``trash``)."""
+    if out.is_dir():
+        os.replace(out, trash)
+    os.replace(tmp, out)
+
+
+class _Messages:
+    """Builds the serialised messages of one recording."""
+
+    def __init__(self, store: Typestore, ros_version: int, image: str, frame_id: str) -> None:
+        self.store = store
+        self.ros_version = ros_version
+        self.image = image
+        self.frame_id = frame_id
+        types = store.types
+        self._header = types["std_msgs/msg/Header"]
+        self._time = types["builtin_interfaces/msg/Time"]
+        self._compressed = types[COMPRESSED_IMAGE_TYPE]
+        self._raw = types[RAW_IMAGE_TYPE]
+        self._serialize: Callable[[object, str], memoryview] = (
+            store.serialize_ros1 if ros_version == 1 else store.serialize_cdr
+        )
+        self.width = 0
+        self.height = 0
+
+    @property
+    def image_type(self) -> str:
+        return COMPRESSED_IMAGE_TYPE if self.image in ("jpeg", "png") else RAW_IMAGE_TYPE
+
+    def _header_of(self, stamp_ns: int, seq: int) -> Any:
+        stamp = self._time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        if self.ros_version == 1:
+            return self._header(seq=seq, stamp=stamp, frame_id=self.frame_id)
+        return self._header(stamp=stamp, frame_id=self.frame_id)
+
+    def _note_size(self, frame: _Frame, w: int, h: int) -> None:
+        if self.width and (w, h) != (self.width, self.height):
+            raise ConversionError(
+                f"{frame.path or f'frame {frame.index}'}: image is {w}x{h}, "
+                f"the recording's first frame was {self.width}x{self.height}"
+            )
+        self.width, self.height = w, h
+
+    def image_message(self, frame: _Frame, stamp_ns: int) -> bytes:
+        header = self._header_of(stamp_ns, frame.index)
+        if self.image in ("jpeg", "png"):
+            if frame.array is not None:
+                self._note_size(frame, frame.array.shape[1], frame.array.shape[0])
+            payload = frame.encoded(".jpg" if self.image == "jpeg" else ".png")
+            msg = self._compressed(
+                header=header, format=self.image, data=np.frombuffer(payload, dtype=np.uint8)
+            )
+            return bytes(self._serialize(msg, COMPRESSED_IMAGE_TYPE))
+        bgr = frame.bgr()
+        if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
+            raise ConversionError(
+                f"{frame.path or f'frame {frame.index}'}: expected a BGR uint8 (H, W, 3) image, "
+                f"got {bgr.dtype} {bgr.shape}"
+            )
+        h, w = bgr.shape[:2]
+        self._note_size(frame, w, h)
+        if self.image == "mono8":
+            pixels: NDArray[np.uint8] = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+        elif self.image == "bgr8":
+            pixels = bgr
+        else:
+            pixels = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+        step = w * _RAW_CHANNELS[self.image]
+        if self.image == "rgb8-padded":
+            rows = np.zeros((h, step + ROW_PADDING), dtype=np.uint8)
+            rows[:, :step] = pixels.reshape(h, step)
+            pixels, step = rows, step + ROW_PADDING
+        msg = self._raw(
+            header=header,
+            height=h,
+            width=w,
+            encoding="rgb8" if self.image == "rgb8-padded" else self.image,
+            is_bigendian=0,
+            step=step,
+            data=np.ascontiguousarray(pixels).reshape(-1),
+        )
+        return bytes(self._serialize(msg, RAW_IMAGE_TYPE))
+
+    def detections_message(self, frame: _Frame, stamp_ns: int) -> bytes:
+        return encode_detections(
+            self.store,
+            self.ros_version,
+            stamp_ns,
+            self.frame_id,
+            frame.boxes,
+            frame.scores,
+        )
+
+
+def _write(
+    frames: Iterator[_Frame],
+    out: Path,
+    *,
+    fps: float,
+    fmt: str,
+    image: str,
+    image_topic: str | None,
+    detections_topic: str | None,
+    frame_id: str,
+    start_ns: int,
+    max_frames: int | None,
+    drop_frames: Sequence[int],
+    detections_latency_ns: int,
+    chunk_size: int | None,
+    compression: str | None,
+    size_hint: tuple[int, int] = (0, 0),
+) -> RecordingInfo:
+    _validate(fmt, image, fps, detections_latency_ns, chunk_size, compression)
+    topic = image_topic or default_image_topic(image)
+    if topic == detections_topic:
+        raise ConversionError(f"the image and detections topics must differ, both are {topic!r}")
+    out = Path(out)
+    _check_out(out, fmt)
+    ros_version = 1 if fmt == "ros1" else 2
+    store = make_typestore(ros_version)
+    messages = _Messages(store, ros_version, image, frame_id)
+    dropped = set(drop_frames)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmpdir = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    except OSError as err:
+        raise ConversionError(f"{out}: cannot create the output ({err})") from err
+    target = tmpdir / out.name
+    written = 0
+    try:
+        sink: _Sink
+        try:
+            if fmt == "mcap":
+                sink = _McapSink(target, store, chunk_size, compression)
+            elif fmt == "ros1":
+                sink = _Rosbag1Sink(target, store, chunk_size, compression)
+            else:
+                sink = _Rosbag2Sink(target, store, fmt.removeprefix("ros2-"), compression)
+        except _WRITE_ERRORS as err:
+            raise ConversionError(f"{out}: cannot start writing the recording ({err})") from err
+        try:
+            image_ch = sink.add(topic, messages.image_type)
+            det_ch = sink.add(detections_topic, DETECTIONS_TYPE) if detections_topic else -1
+            pending: list[tuple[int, int, bytes]] = []  # detections not yet due: (log time, order, data)
+            last = -1
+            for frame in frames:
+                k = frame.index
+                if k <= last:
+                    raise ConversionError(f"{out}: frame indices must increase, got {k} after {last}")
+                last = k
+                if max_frames is not None and k >= max_frames:
+                    break
+                if k in dropped:
+                    continue
+                stamp = start_ns + round(k * 1e9 / fps)
+                data = messages.image_message(frame, stamp)
+                while pending and pending[0][0] <= stamp:
+                    t, _, det = heapq.heappop(pending)
+                    sink.write(det_ch, t, det)
+                sink.write(image_ch, stamp, data)
+                written += 1
+                if detections_topic:
+                    det = messages.detections_message(frame, stamp)
+                    heapq.heappush(pending, (stamp + detections_latency_ns, k, det))
+            while pending:
+                t, _, det = heapq.heappop(pending)
+                sink.write(det_ch, t, det)
+            sink.close()
+        except BaseException as err:
+            sink.abort()
+            if isinstance(err, _WRITE_ERRORS):
+                raise ConversionError(
+                    f"{out}: cannot write the recording ({type(err).__name__}: {err})"
+                ) from err
+            raise
+        if written == 0:
+            raise ConversionError(f"{out}: no frames to write (all dropped, or max_frames is 0)")
+        try:
+            _install(target, out, tmpdir / ".old")
+        except OSError as err:
+            raise ConversionError(f"{out}: cannot move the finished recording into place ({err})") from err
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    width, height = (messages.width, messages.height) if messages.width else size_hint
+    return RecordingInfo(
+        path=out,
+        fmt=fmt,
+        image=image,
+        image_topic=topic,
+        detections_topic=detections_topic,
+        frames=written,
+        width=width,
+        height=height,
+        fps=fps,
+        start_ns=start_ns,
+        bytes=_size(out),
+    )
+
+
+def write_frames_recording(
+    frames: Iterable[Frame],
+    out: Path,
+    *,
+    fps: float,
+    fmt: str = "mcap",
+    image: str = "jpeg",
+    image_topic: str | None = None,
+    detections_topic: str | None = "/camera/detections",
+    frame_id: str = "camera_color_optical_frame",
+    start_ns: int = DEFAULT_START_NS,
+    max_frames: int | None = None,
+    drop_frames: Sequence[int] = (),
+    detections_latency_ns: int = 0,
+    chunk_size: int | None = None,
+    compression: str | None = None,
+) -> RecordingInfo:
+    """Write frames given as arrays to a recording, one frame at a time.
+
+    Args:
+        frames: ``(k, bgr, boxes, scores)`` per frame: the 0-based frame index (increasing; it sets the
+            stamp, so a gap is a dropped frame), a BGR uint8 (H, W, 3) image, (N, 4) boxes
+            [x1, y1, x2, y2] in pixels and (N,) scores. Consumed lazily, so a generator keeps memory
+            bounded.
+        out: The recording to write (a file for mcap and ros1, a folder for ros2-mcap and ros2-db3);
+            an existing recording there is replaced.
+        fps: Frame rate: frame k is stamped ``start_ns + round(k * 1e9 / fps)``.
+        fmt: One of :data:`FORMATS`.
+        image: One of :data:`IMAGE_KINDS`; jpeg and png are encoded with cv2.
+        image_topic: The image topic (default: :func:`default_image_topic` of ``image``).
+        detections_topic: The Detection2DArray topic, or None for images only.
+        frame_id: ``header.frame_id`` of every message.
+        start_ns: Stamp of frame 0, in nanoseconds.
+        max_frames: Stop before frame index ``max_frames``.
+        drop_frames: Frame indices to leave out (the others keep their stamps).
+        detections_latency_ns: Log each detection message this long after its frame's stamp (>= 0).
+        chunk_size: Chunk size in bytes (mcap and ros1 only; default: the writer's 1 MiB).
+        compression: None, "zstd" or "lz4" (mcap); "zstd" (ros2-mcap: chunks, ros2-db3: messages);
+            "bz2" or "lz4" (ros1).
+
+    Returns:
+        What was written.
+
+    Raises:
+        ConversionError: A bad option, a bad frame, or the recording cannot be written.
+    """
+    gen = (
+        _Frame(
+            int(k),
+            None,
+            np.asarray(bgr),
+            np.asarray(boxes, np.float64).reshape(-1, 4),
+            np.asarray(scores, np.float64).reshape(-1),
+        )
+        for k, bgr, boxes, scores in frames
+    )
+    return _write(
+        gen,
+        out,
+        fps=fps,
+        fmt=fmt,
+        image=image,
+        image_topic=image_topic,
+        detections_topic=detections_topic,
+        frame_id=frame_id,
+        start_ns=start_ns,
+        max_frames=max_frames,
+        drop_frames=drop_frames,
+        detections_latency_ns=detections_latency_ns,
+        chunk_size=chunk_size,
+        compression=compression,
+    )
+
+
+def sequence_to_recording(
+    seq_dir: Path,
+    out: Path,
+    *,
+    fmt: str = "mcap",
+    image: str = "jpeg",
+    image_topic: str | None = None,
+    detections_topic: str | None = "/camera/detections",
+    frame_id: str = "camera_color_optical_frame",
+    start_ns: int = DEFAULT_START_NS,
+    max_frames: int | None = None,
+    drop_frames: Sequence[int] = (),
+    detections_latency_ns: int = 0,
+    chunk_size: int | None = None,
+    compression: str | None = None,
+) -> RecordingInfo:
+    """Convert a MOT-format sequence folder into a field recording, one frame at a time.
+
+    Frame k (0-based, in img1 order) is stamped ``start_ns + round(k * 1e9 / frameRate)`` and logged at
+    that stamp; its det.txt boxes (MOT frame k + 1) go into one Detection2DArray with the same stamp,
+    logged ``detections_latency_ns`` later. With ``image="jpeg"`` and .jpg files the file bytes are
+    copied into the messages as they are.
+
+    Args:
+        seq_dir: The sequence folder (seqinfo.ini, img1/, det/det.txt).
+        out: The recording to write (a file for mcap and ros1, a folder for ros2-mcap and ros2-db3);
+            an existing recording there is replaced.
+        fmt: One of :data:`FORMATS`.
+        image: One of :data:`IMAGE_KINDS`.
+        image_topic: The image topic (default: :func:`default_image_topic` of ``image``).
+        detections_topic: The Detection2DArray topic, or None for images only (det.txt is then not read).
+        frame_id: ``header.frame_id`` of every message.
+        start_ns: Stamp of frame 0, in nanoseconds.
+        max_frames: Only the first ``max_frames`` frames of the sequence (dropped ones included).
+        drop_frames: 0-based frame indices to leave out, to simulate dropped frames.
+        detections_latency_ns: Log each detection message this long after its frame's stamp (>= 0).
+        chunk_size: Chunk size in bytes (mcap and ros1 only; default: the writer's 1 MiB).
+        compression: None, "zstd" or "lz4" (mcap); "zstd" (ros2-mcap: chunks, ros2-db3: messages);
+            "bz2" or "lz4" (ros1).
+
+    Returns:
+        What was written.
+
+    Raises:
+        ConversionError: The sequence is missing or malformed, an image cannot be read, a bad option,
+            or the recording cannot be written.
+    """
+    seq_dir = Path(seq_dir)
+    try:
+        info = read_sequence_info(seq_dir)
+        dets = (
+            read_detections(seq_dir / "det" / "det.txt", info.length) if detections_topic is not None else {}
+        )
+    except AgrisortLogsError as err:
+        hint = "; pass detections_topic=None for images only" if "det.txt" in str(err) else ""
+        raise ConversionError(f"{err}{hint}") from err
+    paths = frame_paths(info)
+    if max_frames is not None:
+        paths = paths[: max(0, max_frames)]
+    for p in paths:
+        if not p.is_file():
+            raise ConversionError(f"{p}: image not found ({len(paths)} frames per seqinfo.ini)")
+    empty = FrameDetections.empty()
+
+    def gen() -> Iterator[_Frame]:
+        for k, path in enumerate(paths):
+            d = dets.get(k + 1, empty)
+            yield _Frame(k, path, None, d.boxes, d.scores)
+
+    return _write(
+        gen(),
+        out,
+        fps=info.frame_rate,
+        fmt=fmt,
+        image=image,
+        image_topic=image_topic,
+        detections_topic=detections_topic,
+        frame_id=frame_id,
+        start_ns=start_ns,
+        max_frames=max_frames,
+        drop_frames=drop_frames,
+        detections_latency_ns=detections_latency_ns,
+        chunk_size=chunk_size,
+        compression=compression,
+        size_hint=(info.width, info.height),
+    )
