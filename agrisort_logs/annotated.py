@@ -8,6 +8,7 @@ written under a temporary name and renamed by :meth:`AnnotatedWriter.commit`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -19,8 +20,8 @@ from rosbags.rosbag1 import WriterError as Ros1WriterError
 from rosbags.typesys.store import Typestore
 
 from agrisort_logs import __version__
-from agrisort_logs.files import temp_beside
 from agrisort_logs.errors import MessageError, OutputError
+from agrisort_logs.files import temp_beside
 from agrisort_logs.recording.model import Attachment, RawMessage, TopicInfo
 from agrisort_logs.rosmsgs import message_definition
 
@@ -75,10 +76,8 @@ class AnnotatedWriter(ABC):
 
     def abort(self) -> None:
         """Drop the partial file."""
-        try:
+        with contextlib.suppress(Exception):  # the file is being thrown away
             self._close()
-        except Exception:  # noqa: BLE001 - the file is being thrown away
-            pass
         self.tmp.unlink(missing_ok=True)
 
 
@@ -95,7 +94,9 @@ class McapWriter(AnnotatedWriter):
         chunk_size: Chunk size in bytes.
     """
 
-    def __init__(self, path: Path, profile: str = "ros2", compression: str = "zstd", chunk_size: int = 1 << 20):
+    def __init__(
+        self, path: Path, profile: str = "ros2", compression: str = "zstd", chunk_size: int = 1 << 20
+    ):
         super().__init__(path)
         self.profile = profile
         self.ros_version = 1 if profile == "ros1" else 2
@@ -158,7 +159,11 @@ class McapWriter(AnnotatedWriter):
     def add_attachment(self, att: Attachment) -> None:
         """Copy an attachment."""
         self._writer.add_attachment(
-            create_time=att.create_time, log_time=att.log_time, name=att.name, media_type=att.media_type, data=att.data
+            create_time=att.create_time,
+            log_time=att.log_time,
+            name=att.name,
+            media_type=att.media_type,
+            data=att.data,
         )
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -170,7 +175,7 @@ class McapWriter(AnnotatedWriter):
             return
         self._closed = True
         try:
-            self._writer.finish()
+            self._writer.finish()  # type: ignore[no-untyped-call]
         finally:
             self._fh.close()
 
@@ -188,7 +193,9 @@ class BagWriter(AnnotatedWriter):
         self.tmp.unlink()  # the ROS 1 writer refuses to overwrite
         self._writer = Ros1Writer(self.tmp)
         if compression:
-            fmt = {"bz2": Ros1Writer.CompressionFormat.BZ2, "lz4": Ros1Writer.CompressionFormat.LZ4}.get(compression)
+            fmt = {"bz2": Ros1Writer.CompressionFormat.BZ2, "lz4": Ros1Writer.CompressionFormat.LZ4}.get(
+                compression
+            )
             if fmt is not None:
                 self._writer.set_compression(fmt)
         self._writer.open()

@@ -41,9 +41,11 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser(
         "process",
-        help="track the cameras of recordings (MCAP, ROS 2 bag, ROS 1 bag); write annotated copies and tables",
+        help="track the cameras of recordings (MCAP, ROS 2 bag, ROS 1 bag); write annotated copies, tables",
     )
-    r.add_argument("recordings", nargs="+", type=Path, metavar="RECORDING", help=".mcap file, ROS 2 bag folder or .bag")
+    r.add_argument(
+        "recordings", nargs="+", type=Path, metavar="RECORDING", help=".mcap file, ROS 2 bag folder or .bag"
+    )
     r.add_argument("--out", type=Path, required=True, help="output folder; each recording gets OUT/<name>/")
     r.add_argument(
         "--image-topic",
@@ -57,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="[IMAGE_TOPIC=]TOPIC",
-        help="vision_msgs/Detection2DArray topic to track (IMAGE_TOPIC=TOPIC per camera when there are several)",
+        help="vision_msgs/Detection2DArray topic (IMAGE_TOPIC=TOPIC per camera when there are several)",
     )
     r.add_argument(
         "--detections",
@@ -76,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser(
         "demo",
-        help="write a small synthetic field recording (ROS 2 MCAP), process it end to end and score the tracks",
+        help="write a synthetic field recording (ROS 2 MCAP), process it end to end and score the tracks",
     )
     d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: out/demo)")
     _tracking_flags(d)
@@ -129,7 +131,8 @@ def _process(args: argparse.Namespace) -> int:
             continue
         for cam in summary.cameras:
             print(
-                f"| {Path(summary.recording).name} | {cam.image_topic} | {cam.frames_read} | {cam.frames_decoded} | "
+                f"| {Path(summary.recording).name} | {cam.image_topic} | {cam.frames_read} | "
+                f"{cam.frames_decoded} | "
                 f"{cam.frames_skipped} | {cam.tracks} | {summary.timings_s.get('frames_per_s', 0):.1f} | "
                 f"{'yes' if summary.truncated else 'no'} |",
                 flush=True,
@@ -140,14 +143,18 @@ def _process(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> None:
     from agrisort_logs.demo import render_demo
-    from converters.tables import tracks_to_mot
     from agrisort_logs.process import ProcessOptions, process_recording
     from converters.recording import sequence_to_recording
+    from converters.tables import tracks_to_mot
 
     seq = render_demo(args.out / "sequences")
-    recording = sequence_to_recording(seq, args.out / "recordings" / "demo_row.mcap", detections_latency_ns=20_000_000)
-    print(f"demo recording: {recording.path} ({recording.frames} frames {recording.width}x{recording.height}, "
-          f"topics {recording.image_topic} and {recording.detections_topic})")
+    recording = sequence_to_recording(
+        seq, args.out / "recordings" / "demo_row.mcap", detections_latency_ns=20_000_000
+    )
+    print(
+        f"demo recording: {recording.path} ({recording.frames} frames {recording.width}x{recording.height}, "
+        f"topics {recording.image_topic} and {recording.detections_topic})"
+    )
     opts = ProcessOptions(config=_config(args), progress=not args.no_progress and sys.stderr.isatty())
     summary = process_recording(recording.path, args.out / "processed", opts)
     cam = summary.cameras[0]

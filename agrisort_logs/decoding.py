@@ -55,7 +55,9 @@ class MessageDecoder:
                         if name not in self.store.fielddefs:
                             self._register_text(body, name, False)
         except Exception as err:  # rosbags raises several parser/typesys errors on bad definitions
-            raise MessageError(f"topic {topic.topic}: cannot use the definition of {msgtype} ({err})") from err
+            raise MessageError(
+                f"topic {topic.topic}: cannot use the definition of {msgtype} ({err})"
+            ) from err
         if msgtype not in self.store.fielddefs:
             raise MessageError(f"topic {topic.topic}: no message definition for {msgtype}")
         return msgtype

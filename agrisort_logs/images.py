@@ -34,9 +34,9 @@ __all__ = [
     "IMAGE_TYPES",
     "DecodedFrame",
     "ImageMessage",
+    "compressed_size",
     "decode_image",
     "image_kind",
-    "compressed_size",
     "image_message",
     "jpeg_size",
     "reduction_for",
@@ -181,7 +181,11 @@ def _pb_image(msgtype: str, data: bytes) -> ImageMessage:
     stamp = int(ts.get(1, [0])[-1]) * 1_000_000_000 + int(ts.get(2, [0])[-1])
     if msgtype == "foxglove.CompressedImage":
         return ImageMessage(
-            True, bytes(one(3, b"")).decode(), bytes(one(2, b"")), stamp_ns=stamp, frame_id=bytes(one(4, b"")).decode()
+            True,
+            bytes(one(3, b"")).decode(),
+            bytes(one(2, b"")),
+            stamp_ns=stamp,
+            frame_id=bytes(one(4, b"")).decode(),
         )
     return ImageMessage(
         False,
@@ -195,7 +199,7 @@ def _pb_image(msgtype: str, data: bytes) -> ImageMessage:
     )
 
 
-def image_message(msgtype: str, msg: object, *, encoding: str = "cdr") -> ImageMessage:
+def image_message(msgtype: str, msg: Any, *, encoding: str = "cdr") -> ImageMessage:
     """Read the image parts of a deserialised image message.
 
     Args:
@@ -231,18 +235,22 @@ def image_message(msgtype: str, msg: object, *, encoding: str = "cdr") -> ImageM
                 stamp_ns=stamp,
             )
         header = getattr(msg, "header", None)
-        stamp = _stamp(getattr(header, "stamp", None) if header is not None else getattr(msg, "timestamp", None))
-        frame_id = str(getattr(header, "frame_id", "") if header is not None else getattr(msg, "frame_id", ""))
-        data_attr = getattr(msg, "data")
+        stamp = _stamp(
+            getattr(header, "stamp", None) if header is not None else getattr(msg, "timestamp", None)
+        )
+        frame_id = str(
+            getattr(header, "frame_id", "") if header is not None else getattr(msg, "frame_id", "")
+        )
+        data_attr = msg.data
         if msgtype in COMPRESSED_TYPES:
-            return ImageMessage(True, str(getattr(msg, "format")), data_attr, stamp_ns=stamp, frame_id=frame_id)
+            return ImageMessage(True, str(msg.format), data_attr, stamp_ns=stamp, frame_id=frame_id)
         return ImageMessage(
             False,
-            str(getattr(msg, "encoding")),
+            str(msg.encoding),
             data_attr,
-            int(getattr(msg, "width")),
-            int(getattr(msg, "height")),
-            int(getattr(msg, "step")),
+            int(msg.width),
+            int(msg.height),
+            int(msg.step),
             bool(getattr(msg, "is_bigendian", False)),
             stamp,
             frame_id,
@@ -408,7 +416,9 @@ def decode_image(img: ImageMessage, *, grey: bool = True, reduce: int = 1) -> De
     if kind == DEPTH:
         raise EncodingError(f"{img.encoding!r} is a depth image; pick a colour image topic")
     if kind is None:
-        raise EncodingError(f"image {'format' if img.compressed else 'encoding'} {img.encoding!r} is not supported")
+        raise EncodingError(
+            f"image {'format' if img.compressed else 'encoding'} {img.encoding!r} is not supported"
+        )
     if img.compressed:
         return _decode_compressed(img, grey, reduce)
     return _decode_raw(img, grey)

@@ -26,10 +26,9 @@ from numpy.typing import NDArray
 from agrisort_logs import __version__
 from agrisort_logs.annotated import AnnotatedWriter, BagWriter, McapWriter
 from agrisort_logs.decoding import MessageDecoder
-from agrisort_logs.files import temp_beside
 from agrisort_logs.errors import EncodingError, FrameError, MessageError, OutputError, TopicError, UsageError
+from agrisort_logs.files import temp_beside
 from agrisort_logs.images import (
-
     DEPTH,
     IMAGE_TYPES,
     DecodedFrame,
@@ -42,8 +41,14 @@ from agrisort_logs.images import (
 )
 from agrisort_logs.mot import FrameDetections, read_detections
 from agrisort_logs.recording import RawMessage, Recording, TopicInfo, open_recording, recording_stem
-from agrisort_logs.rosmsgs import ANNOTATIONS_TYPE, DETECTIONS_TYPE, decode_detections, encode_annotations
-from agrisort_logs.rosmsgs import encode_detections, make_typestore
+from agrisort_logs.rosmsgs import (
+    ANNOTATIONS_TYPE,
+    DETECTIONS_TYPE,
+    decode_detections,
+    encode_annotations,
+    encode_detections,
+    make_typestore,
+)
 from agrisort_logs.tables import DETECTIONS_SCHEMA, TRACKS_SCHEMA, TableWriter
 from tracker import AgriSORT, TrackerConfig, Tracks
 
@@ -131,7 +136,9 @@ def _first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> d
             continue
         info = rec.topics[msg.topic_id]
         try:
-            out[msg.topic_id] = image_message(info.msgtype, decoder.decode(info, msg.data), encoding=info.encoding)
+            out[msg.topic_id] = image_message(
+                info.msgtype, decoder.decode(info, msg.data), encoding=info.encoding
+            )
         except (MessageError, FrameError, EncodingError):
             out[msg.topic_id] = None
         if len(out) == len(ids):
@@ -176,7 +183,9 @@ def _pick_cameras(rec: Recording, decoder: MessageDecoder, wanted: list[str]) ->
     if len(colour) == 1:
         return colour
     if not colour:
-        raise TopicError(f"{rec.path}: no colour image topic found (image topics: {listing}); use --image-topic")
+        raise TopicError(
+            f"{rec.path}: no colour image topic found (image topics: {listing}); use --image-topic"
+        )
     raise TopicError(
         f"{rec.path}: several colour image topics ({listing}); pick them with --image-topic (repeatable)"
     )
@@ -197,7 +206,7 @@ def _detection_topics(rec: Recording, cams: list[TopicInfo], opts: ProcessOption
     if "" in given:
         if len(cams) > 1:
             raise UsageError(
-                "--detections-topic needs the IMAGE_TOPIC=DETECTIONS_TOPIC form when several cameras are processed"
+                "--detections-topic needs the IMAGE_TOPIC=DETECTIONS_TOPIC form with several cameras"
             )
         given[cams[0].topic] = given.pop("")
     for image_topic, det_topic in given.items():
@@ -209,7 +218,9 @@ def _detection_topics(rec: Recording, cams: list[TopicInfo], opts: ProcessOption
                 f"Detection2DArray topics: {', '.join(det_like) or 'none'}"
             )
         if det_topic not in det_like:
-            raise TopicError(f"{rec.path}: {det_topic} is {by_name[det_topic].msgtype}, not a Detection2DArray")
+            raise TopicError(
+                f"{rec.path}: {det_topic} is {by_name[det_topic].msgtype}, not a Detection2DArray"
+            )
         out[image_topic] = det_like[det_topic]
     files = set(opts.detections_files)
     if len(cams) == 1 and "" in files:
@@ -298,7 +309,9 @@ class _Camera:
                 frame.class_ids = ["grape"] * len(fd.scores)
         self.pending.append(frame)
 
-    def on_detections(self, stamp_ns: int, boxes: NDArray[np.float64], scores: NDArray[np.float64], cls: list[str]) -> None:
+    def on_detections(
+        self, stamp_ns: int, boxes: NDArray[np.float64], scores: NDArray[np.float64], cls: list[str]
+    ) -> None:
         self.dets[stamp_ns] = (boxes, scores, cls)
         self.latest_det_stamp = max(self.latest_det_stamp, stamp_ns)
 
@@ -311,7 +324,9 @@ class _Camera:
                 hit = self.dets.pop(f.stamp_ns, None)
                 if hit is not None:
                     f.boxes, f.scores, f.class_ids = hit
-                elif not (final or self.latest_det_stamp > f.stamp_ns or len(self.pending) > self.max_pending):
+                elif not (
+                    final or self.latest_det_stamp > f.stamp_ns or len(self.pending) > self.max_pending
+                ):
                     break
                 else:
                     self.summary.frames_without_detections += 1
@@ -331,7 +346,14 @@ class _Run:
         self.decoder = MessageDecoder(rec.ros_version)
         self.store = make_typestore(rec.ros_version)
         self.stem = recording_stem(rec.path)
-        self.timings = {"read_copy": 0.0, "deserialise": 0.0, "decode": 0.0, "decode_wait": 0.0, "track": 0.0, "write": 0.0}
+        self.timings = {
+            "read_copy": 0.0,
+            "deserialise": 0.0,
+            "decode": 0.0,
+            "decode_wait": 0.0,
+            "track": 0.0,
+            "write": 0.0,
+        }
 
     def _writer(self) -> AnnotatedWriter:
         if self.rec.kind == "ros1":
@@ -363,7 +385,7 @@ class _Run:
             else:
                 path = files[info.topic]
                 cam = _Camera(info, opts, f"file {path}")
-                cam.file_dets = {fd.frame: fd for fd in read_detections(path)}
+                cam.file_dets = read_detections(path)
             for t in rec.topics.values():
                 if t.topic == info.topic and t.msgtype in IMAGE_TYPES:
                     cams[t.id] = cam
@@ -373,12 +395,14 @@ class _Run:
         writer = self._writer()
         tracks_tab = TableWriter(self.out_dir / "tracks.parquet", TRACKS_SCHEMA)
         dets_tab = TableWriter(self.out_dir / "detections.parquet", DETECTIONS_SCHEMA)
-        outputs = [writer, tracks_tab, dets_tab]
+        outputs: list[AnnotatedWriter | TableWriter] = [writer, tracks_tab, dets_tab]
         try:
             for info in rec.topics.values():
                 writer.add_input_topic(info, self.decoder.store)
             for cam in cameras:
-                cam.ann_id = writer.add_output_topic(cam.summary.annotations_topic, ANNOTATIONS_TYPE, self.store)
+                cam.ann_id = writer.add_output_topic(
+                    cam.summary.annotations_topic, ANNOTATIONS_TYPE, self.store
+                )
                 cam.trk_id = writer.add_output_topic(cam.summary.tracks_topic, DETECTIONS_TYPE, self.store)
             for name, data in rec.metadata():
                 writer.add_metadata(name, data)
@@ -412,7 +436,9 @@ class _Run:
     ) -> ProcessSummary:
         rec, opts, tm = self.rec, self.opts, self.timings
         pool = ThreadPoolExecutor(max_workers=opts.decode_workers) if opts.decode_workers > 0 else None
-        inflight: deque[tuple[_Camera, _Frame, Future[tuple[DecodedFrame | None, str, float]] | None]] = deque()
+        inflight: deque[tuple[_Camera, _Frame, Future[tuple[DecodedFrame | None, str, float]] | None]] = (
+            deque()
+        )
         depth = max(1, opts.decode_workers) + 1
         n_read = 0
         bar = _progress(opts.progress, sum(t.count or 0 for t in rec.topics.values()), self.stem)
@@ -420,13 +446,20 @@ class _Run:
         def finish_one() -> None:
             cam, frame, fut = inflight.popleft()
             t0 = time.perf_counter()
-            decoded, why, spent = fut.result() if fut is not None else _decode_timed(frame.img, cam.work_width)
+            decoded, why, spent = (
+                fut.result() if fut is not None else _decode_timed(frame.img, cam.work_width)
+            )
             tm["decode"] += spent
             tm["decode_wait"] += time.perf_counter() - t0
             if decoded is None:
                 cam.summary.frames_skipped += 1
                 cam.summary.skipped.append(
-                    {"frame_index": frame.index, "stamp_ns": frame.stamp_ns, "log_time": frame.log_time, "reason": why}
+                    {
+                        "frame_index": frame.index,
+                        "stamp_ns": frame.stamp_ns,
+                        "log_time": frame.log_time,
+                        "reason": why,
+                    }
                 )
                 log.warning("%s: %s frame %d skipped: %s", rec.path, cam.info.topic, frame.index, why)
                 return
@@ -460,10 +493,16 @@ class _Run:
                             cam.summary.frames_read += 1
                             cam.summary.frames_skipped += 1
                             cam.summary.skipped.append(
-                                {"frame_index": cam.summary.frames_read - 1, "log_time": msg.log_time, "reason": str(err)}
+                                {
+                                    "frame_index": cam.summary.frames_read - 1,
+                                    "log_time": msg.log_time,
+                                    "reason": str(err),
+                                }
                             )
                         else:
-                            log.warning("%s: a detections message on %s skipped: %s", rec.path, info.topic, err)
+                            log.warning(
+                                "%s: a detections message on %s skipped: %s", rec.path, info.topic, err
+                            )
                     tm["deserialise"] += time.perf_counter() - t0
                     if obj is not None and cam is not None:
                         cam.on_image(msg, img)
@@ -472,7 +511,9 @@ class _Run:
                         try:
                             d = decode_detections(obj)
                         except MessageError as err:
-                            log.warning("%s: a detections message on %s skipped: %s", rec.path, info.topic, err)
+                            log.warning(
+                                "%s: a detections message on %s skipped: %s", rec.path, info.topic, err
+                            )
                         else:
                             for c in det_cams:
                                 c.on_detections(d.stamp_ns or msg.log_time, d.boxes, d.scores, d.class_ids)
@@ -540,7 +581,15 @@ class _Run:
         writer.write(
             cam.ann_id,
             frame.log_time,
-            encode_annotations(self.store, self.rec.ros_version, frame.stamp_ns, tracks.boxes, ids, tracks.coasting, tracks.scores),
+            encode_annotations(
+                self.store,
+                self.rec.ros_version,
+                frame.stamp_ns,
+                tracks.boxes,
+                ids,
+                tracks.coasting,
+                tracks.scores,
+            ),
         )
         writer.write(
             cam.trk_id,
@@ -560,7 +609,9 @@ class _Run:
             del cam.frames[next(iter(cam.frames))]
         tm["write"] += time.perf_counter() - t1
 
-    def _rows(self, cam: _Camera, frame: _Frame, tracks: Tracks, tracks_tab: TableWriter, dets_tab: TableWriter) -> None:
+    def _rows(
+        self, cam: _Camera, frame: _Frame, tracks: Tracks, tracks_tab: TableWriter, dets_tab: TableWriter
+    ) -> None:
         n = len(tracks)
         b = tracks.boxes
         fi = [frame.index] * n
@@ -666,8 +717,9 @@ def process_recording(
         out_dir = Path(out) / recording_stem(rec.path)
         summary = _Run(rec, opts, out_dir).run()
     if summary.truncated:
-        log.warning("%s: the recording is cut off or damaged (%s); read up to the last intact message", path, "; ".join(summary.damage))
+        log.warning(
+            "%s: the recording is cut off or damaged (%s); read up to the last intact message",
+            path,
+            "; ".join(summary.damage),
+        )
     return summary
-
-
-

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import Any
@@ -9,8 +10,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from agrisort_logs.files import temp_beside
 from agrisort_logs.errors import OutputError
+from agrisort_logs.files import temp_beside
 
 __all__ = ["DETECTIONS_SCHEMA", "TRACKS_SCHEMA", "TableWriter"]
 
@@ -94,9 +95,7 @@ class TableWriter:
     def abort(self) -> None:
         """Drop the partial file."""
         if self._writer is not None:
-            try:
+            with contextlib.suppress(OSError, pa.ArrowException):
                 self._writer.close()
-            except (OSError, pa.ArrowException):
-                pass
             self._writer = None
         self.tmp.unlink(missing_ok=True)

@@ -32,7 +32,9 @@ def tracks_to_mot(tracks: Path, out: Path, image_topic: str | None = None) -> in
             results cannot be written.
     """
     try:
-        table = pq.read_table(tracks, columns=["image_topic", "frame_index", "track_id", "x", "y", "w", "h", "score"])
+        table = pq.read_table(
+            tracks, columns=["image_topic", "frame_index", "track_id", "x", "y", "w", "h", "score"]
+        )
     except (OSError, pa.ArrowException) as err:
         raise ConversionError(f"{tracks}: cannot read the tracks table ({err})") from err
     cols = table.to_pydict()
@@ -44,8 +46,15 @@ def tracks_to_mot(tracks: Path, out: Path, image_topic: str | None = None) -> in
     rows: list[ResultRow] = [
         (f + 1, i, x, y, w, h, s)
         for t, f, i, x, y, w, h, s in zip(
-            cols["image_topic"], cols["frame_index"], cols["track_id"], cols["x"], cols["y"], cols["w"], cols["h"],
-            cols["score"], strict=True,
+            cols["image_topic"],
+            cols["frame_index"],
+            cols["track_id"],
+            cols["x"],
+            cols["y"],
+            cols["w"],
+            cols["h"],
+            cols["score"],
+            strict=True,
         )
         if t == image_topic
     ]

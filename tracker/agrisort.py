@@ -182,7 +182,7 @@ class AgriSORT(Tracker):
             check_frame(frame)
             if image_size is None:
                 self._size = (int(frame.shape[1]), int(frame.shape[0]))
-            else:
+            elif self._size is not None:
                 scale = frame.shape[1] / self._size[0]
         dt = self._dt(timestamp)
         cam, source = self._motion(frame, motion, scale)

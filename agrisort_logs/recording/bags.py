@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -101,7 +102,5 @@ class RosbagsRecording(Recording):
 
     def close(self) -> None:
         """Close the bag."""
-        try:
+        with contextlib.suppress(Ros1ReaderError, Ros2ReaderError, OSError):
             self._reader.close()
-        except (Ros1ReaderError, Ros2ReaderError, OSError):
-            pass

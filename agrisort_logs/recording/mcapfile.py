@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, TypeVar
 
 import lz4.frame
 import zstandard
@@ -51,24 +51,27 @@ def is_mcap(path: Path) -> bool:
         return False
 
 
-class _Bad(Exception):
+class _BadRecordError(Exception):
     """A record that cannot be parsed (internal; becomes a :class:`Damage`)."""
 
 
-def _parse(cls: type, body: bytes) -> object:
+_R = TypeVar("_R")
+
+
+def _parse(cls: type[_R], body: bytes) -> _R:
     stream = ReadDataStream(io.BytesIO(body))
     try:
-        record = cls.read(stream)  # type: ignore[attr-defined]
+        record: _R = cls.read(stream)  # type: ignore[attr-defined]
     except Exception as err:  # the record classes raise struct/unicode/EOF errors on damaged bytes
-        raise _Bad(f"damaged {cls.__name__} record ({type(err).__name__})") from err
+        raise _BadRecordError(f"damaged {cls.__name__} record ({type(err).__name__})") from err
     if stream.count > len(body):
-        raise _Bad(f"damaged {cls.__name__} record (fields run past its end)")
+        raise _BadRecordError(f"damaged {cls.__name__} record (fields run past its end)")
     return record
 
 
 def _message(body: bytes | memoryview) -> tuple[int, int, int, int, bytes]:
     if len(body) < 22:
-        raise _Bad("message record shorter than its header")
+        raise _BadRecordError("message record shorter than its header")
     channel_id, sequence, log_time, publish_time = struct.unpack_from("<HIQQ", body, 0)
     return channel_id, sequence, log_time, publish_time, bytes(body[22:])
 
@@ -81,12 +84,12 @@ def _inner_records(data: bytes, partial: bool) -> Iterator[tuple[int, memoryview
         if end - pos < 9:
             if partial:
                 return
-            raise _Bad("chunk data ends inside a record header")
+            raise _BadRecordError("chunk data ends inside a record header")
         opcode, length = struct.unpack_from("<BQ", view, pos)
         if length > end - pos - 9:
             if partial:
                 return
-            raise _Bad("a record runs past the end of its chunk")
+            raise _BadRecordError("a record runs past the end of its chunk")
         yield opcode, view[pos + 9 : pos + 9 + length]
         pos += 9 + length
 
@@ -110,9 +113,9 @@ def _chunk(body: bytes, partial: bool) -> _ChunkHead:
         (dlen,) = struct.unpack_from("<Q", body, pos)
         pos += 8
     except (struct.error, UnicodeDecodeError) as err:
-        raise _Bad("damaged chunk header") from err
+        raise _BadRecordError("damaged chunk header") from err
     if not partial and dlen != len(body) - pos:
-        raise _Bad("chunk data length does not match the record length")
+        raise _BadRecordError("chunk data length does not match the record length")
     return _ChunkHead(start, end, usize, crc, compression, bytes(body[pos : pos + dlen]))
 
 
@@ -126,14 +129,14 @@ def _decompress(head: _ChunkHead, partial: bool) -> bytes:
             decomp = lz4.frame.LZ4FrameDecompressor()
             data = decomp.decompress(head.data)
         else:
-            raise _Bad(f"unknown chunk compression {head.compression!r}")
+            raise _BadRecordError(f"unknown chunk compression {head.compression!r}")
     except (zstandard.ZstdError, RuntimeError, ValueError, OSError) as err:
-        raise _Bad(f"chunk does not decompress ({head.compression})") from err
+        raise _BadRecordError(f"chunk does not decompress ({head.compression})") from err
     if not partial:
         if len(data) != head.uncompressed_size:
-            raise _Bad("chunk decompresses to the wrong size")
+            raise _BadRecordError("chunk decompresses to the wrong size")
         if head.crc != 0 and zlib.crc32(data) != head.crc:
-            raise _Bad("chunk CRC mismatch")
+            raise _BadRecordError("chunk CRC mismatch")
     return data
 
 
@@ -146,10 +149,14 @@ class _File:
             self.fh: BinaryIO = path.open("rb")
             self.size = path.stat().st_size
         except OSError as err:
-            raise RecordingError(f"{path}: cannot open ({err.strerror}); check the path and permissions") from err
+            raise RecordingError(
+                f"{path}: cannot open ({err.strerror}); check the path and permissions"
+            ) from err
         if self.fh.read(8) != MAGIC:
             self.fh.close()
-            raise RecordingError(f"{path}: not an MCAP file (bad magic); pass an .mcap file, a bag folder or a .bag")
+            raise RecordingError(
+                f"{path}: not an MCAP file (bad magic); pass an .mcap file, a bag folder or a .bag"
+            )
         self.profile = ""
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -163,7 +170,7 @@ class _File:
         self._read_header()
         try:
             self.indexed = self._read_summary()
-        except _Bad:
+        except _BadRecordError:
             self.indexed = False
         if not self.indexed:
             self.schemas, self.channels, self.counts = {}, {}, {}
@@ -174,13 +181,15 @@ class _File:
     def _read_header(self) -> None:
         head = self.fh.read(9)
         if len(head) < 9:
-            raise RecordingError(f"{self.path}: file ends before its MCAP header; the recording is empty or cut off")
+            raise RecordingError(
+                f"{self.path}: file ends before its MCAP header; the recording is empty or cut off"
+            )
         opcode, length = struct.unpack("<BQ", head)
         if opcode != _OP_HEADER or length > self.size - 17:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read")
         try:
             header = _parse(Header, self.fh.read(length))
-        except _Bad as err:
+        except _BadRecordError as err:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read") from err
         self.profile = str(getattr(header, "profile", ""))
         self.data_start = 8 + 9 + length
@@ -208,17 +217,19 @@ class _File:
             data = bytes(body)
             if opcode == _OP_SCHEMA:
                 schema = _parse(Schema, data)
-                self.schemas[schema.id] = schema  # type: ignore[attr-defined]
+                self.schemas[schema.id] = schema
             elif opcode == _OP_CHANNEL:
                 channel = _parse(Channel, data)
-                self.channels[channel.id] = channel  # type: ignore[attr-defined]
+                self.channels[channel.id] = channel
             elif opcode == _OP_CHUNK_INDEX:
-                self.chunk_indexes.append(_parse(ChunkIndex, data))  # type: ignore[arg-type]
+                self.chunk_indexes.append(_parse(ChunkIndex, data))
             elif opcode == _OP_STATISTICS:
-                stats = _parse(Statistics, data)  # type: ignore[assignment]
+                stats = _parse(Statistics, data)
             elif opcode in (_OP_ATTACHMENT_INDEX, _OP_METADATA_INDEX):
                 (offset,) = struct.unpack_from("<Q", data, 0)
-                (self.attachment_offsets if opcode == _OP_ATTACHMENT_INDEX else self.metadata_offsets).append(offset)
+                (self.attachment_offsets if opcode == _OP_ATTACHMENT_INDEX else self.metadata_offsets).append(
+                    offset
+                )
         if not self.chunk_indexes or not self.channels:
             return False  # unchunked or channel-less: stream it
         for ci in self.chunk_indexes:
@@ -226,7 +237,11 @@ class _File:
                 return False
             self.fh.seek(ci.chunk_start_offset)
             head = self.fh.read(9)
-            if len(head) < 9 or head[0] != _OP_CHUNK or struct.unpack_from("<Q", head, 1)[0] + 9 != ci.chunk_length:
+            if (
+                len(head) < 9
+                or head[0] != _OP_CHUNK
+                or struct.unpack_from("<Q", head, 1)[0] + 9 != ci.chunk_length
+            ):
                 return False
         if stats is not None:
             self.counts = dict(stats.channel_message_counts)
@@ -250,7 +265,7 @@ class _File:
             head = _chunk(body, partial)
             data = _decompress(head, partial)
             records = list(_inner_records(data, partial))
-        except _Bad as err:
+        except _BadRecordError as err:
             self._note(offset, f"chunk at byte {offset} skipped: {err}", partial)
             return
         yield from records
@@ -268,30 +283,36 @@ class _File:
                 self._note(pos, f"file ends inside a record header at byte {pos} (cut off mid-write)", True)
                 return
             opcode, length = struct.unpack("<BQ", head)
-            if opcode == _OP_DATA_END or opcode == _OP_FOOTER:
+            if opcode in (_OP_DATA_END, _OP_FOOTER):
                 return
             remaining = self.size - pos - 9
             if length > remaining or (opcode == _OP_CHUNK and length > _MAX_CHUNK):
                 if opcode == _OP_CHUNK and length <= _MAX_CHUNK:
                     body = fh.read(remaining)
                     n = 0
-                    for inner in self._chunk_records(pos, body, partial=True):
+                    for inner_op, inner in self._chunk_records(pos, body, partial=True):
                         n += 1
-                        yield pos, inner[0], inner[1]
-                    self._note(pos, f"file ends inside the chunk at byte {pos}; its {n} whole records were kept", True)
+                        yield pos, inner_op, inner
+                    self._note(
+                        pos,
+                        f"file ends inside the chunk at byte {pos}; its {n} whole records were kept",
+                        True,
+                    )
                 else:
-                    self._note(pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True)
+                    self._note(
+                        pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True
+                    )
                 return
             if opcode in (_OP_ATTACHMENT,):
                 yield pos, opcode, memoryview(b"")
                 fh.seek(length, io.SEEK_CUR)
             else:
-                body = fh.read(length)
+                data = fh.read(length)
                 if opcode == _OP_CHUNK:
-                    for inner_op, inner in self._chunk_records(pos, body, partial=False):
+                    for inner_op, inner in self._chunk_records(pos, data, partial=False):
                         yield pos, inner_op, inner
                 else:
-                    yield pos, opcode, memoryview(body)
+                    yield pos, opcode, memoryview(data)
             pos += 9 + length
 
     def _prescan(self) -> None:
@@ -300,10 +321,10 @@ class _File:
             try:
                 if opcode == _OP_SCHEMA:
                     schema = _parse(Schema, bytes(body))
-                    self.schemas.setdefault(schema.id, schema)  # type: ignore[attr-defined]
+                    self.schemas.setdefault(schema.id, schema)
                 elif opcode == _OP_CHANNEL:
                     channel = _parse(Channel, bytes(body))
-                    self.channels.setdefault(channel.id, channel)  # type: ignore[attr-defined]
+                    self.channels.setdefault(channel.id, channel)
                 elif opcode == _OP_MESSAGE:
                     channel_id, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
                     if channel_id in self.channels:
@@ -314,7 +335,7 @@ class _File:
                     self.attachment_offsets.append(offset)
                 elif opcode == _OP_METADATA:
                     self.metadata_offsets.append(offset)
-            except (_Bad, struct.error):
+            except (_BadRecordError, struct.error):
                 self._note(offset, f"damaged record at byte {offset} skipped", False)
         if first is not None and last is not None:
             self.time_range = (first, last)
@@ -331,7 +352,7 @@ class _File:
                 continue
             try:
                 channel_id, seq, log_time, pub, data = _message(body)
-            except _Bad:
+            except _BadRecordError:
                 self._note(offset, f"damaged message record at byte {offset} skipped", False)
                 continue
             if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
@@ -349,7 +370,9 @@ class _File:
         pending = sorted(self.chunk_indexes, key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
         if channel_ids is not None:
             pending = [
-                ci for ci in pending if not ci.message_index_offsets or channel_ids & set(ci.message_index_offsets)
+                ci
+                for ci in pending
+                if not ci.message_index_offsets or channel_ids & set(ci.message_index_offsets)
             ]
         heap: list[tuple[int, int, int, int, int, int, bytes]] = []
         i = 0
@@ -359,14 +382,18 @@ class _File:
                 i += 1
                 self.fh.seek(ci.chunk_start_offset + 9)
                 body = self.fh.read(ci.chunk_length - 9)
-                for k, (opcode, rec) in enumerate(self._chunk_records(ci.chunk_start_offset, body, partial=False)):
+                for k, (opcode, rec) in enumerate(
+                    self._chunk_records(ci.chunk_start_offset, body, partial=False)
+                ):
                     if opcode != _OP_MESSAGE:
                         continue
                     try:
                         channel_id, seq, log_time, pub, data = _message(rec)
-                    except _Bad:
+                    except _BadRecordError:
                         continue
-                    if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
+                    if channel_id not in self.channels or (
+                        channel_ids is not None and channel_id not in channel_ids
+                    ):
                         continue
                     heapq.heappush(heap, (log_time, ci.chunk_start_offset, k, channel_id, seq, pub, data))
             if heap:
@@ -383,10 +410,10 @@ class _File:
             return None
         try:
             rec = _parse(McapAttachment, self.fh.read(length))
-        except _Bad:
+        except _BadRecordError:
             self._note(offset, f"damaged attachment at byte {offset} skipped", False)
             return None
-        return Attachment(rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data)  # type: ignore[attr-defined]
+        return Attachment(rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data)
 
     def read_metadata(self, offset: int) -> tuple[str, dict[str, str]] | None:
         self.fh.seek(offset)
@@ -398,10 +425,10 @@ class _File:
             return None
         try:
             rec = _parse(Metadata, self.fh.read(length))
-        except _Bad:
+        except _BadRecordError:
             self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
             return None
-        return str(rec.name), dict(rec.metadata)  # type: ignore[attr-defined]
+        return str(rec.name), dict(rec.metadata)
 
 
 class McapRecording(Recording):
@@ -422,8 +449,8 @@ class McapRecording(Recording):
         self.kind = kind
         self._files: list[_File] = []
         try:
-            for f in files or [path]:
-                self._files.append(_File(f))
+            for file in files or [path]:
+                self._files.append(_File(file))
         except BaseException:
             self.close()
             raise
@@ -487,7 +514,9 @@ class McapRecording(Recording):
                 for log_time, cid, seq, pub, data in f.messages(wanted):
                     yield RawMessage(local[cid], log_time, pub, seq, data)
         except OSError as err:
-            raise RecordingError(f"{self.path}: read error ({err.strerror}); check the disk and retry") from err
+            raise RecordingError(
+                f"{self.path}: read error ({err.strerror}); check the disk and retry"
+            ) from err
         finally:
             self._sync_damage()
 

@@ -66,7 +66,9 @@ def open_recording(path: str | Path) -> Recording:
         if mcaps:
             return McapRecording(p, mcaps, kind="ros2-mcap")
         if listed:
-            raise RecordingError(f"{p}: metadata.yaml lists {listed[0].name}, which is missing; the bag is incomplete")
+            raise RecordingError(
+                f"{p}: metadata.yaml lists {listed[0].name}, which is missing; the bag is incomplete"
+            )
         raise RecordingError(f"{p}: folder has no .mcap or .db3 file; give a ROS 2 bag folder")
     head = _magic(p)
     if head.startswith(MAGIC):

@@ -47,8 +47,12 @@ class Db3Recording(Recording):
                         "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
                     ):
                         defs[str(typ)] = (str(enc), str(text))
-                counts = dict(db.execute("SELECT topic_id, count(*) FROM messages GROUP BY topic_id").fetchall())
-                for tid, name, typ, fmt in db.execute("SELECT id, name, type, serialization_format FROM topics"):
+                counts = dict(
+                    db.execute("SELECT topic_id, count(*) FROM messages GROUP BY topic_id").fetchall()
+                )
+                for tid, name, typ, fmt in db.execute(
+                    "SELECT id, name, type, serialization_format FROM topics"
+                ):
                     key = (str(name), str(typ))
                     gid = keys.setdefault(key, len(keys) + 1)
                     self._dbs[-1][2][int(tid)] = gid
@@ -60,7 +64,9 @@ class Db3Recording(Recording):
                         msgtype=normalise_type(str(typ)),
                         schema_name=str(typ),
                         encoding=str(fmt),
-                        schema_encoding={"ros2msg": "ros2msg", "ros2idl": "ros2idl"}.get(enc, "") if text else "",
+                        schema_encoding={"ros2msg": "ros2msg", "ros2idl": "ros2idl"}.get(enc, "")
+                        if text
+                        else "",
                         definition=text.encode(),
                         count=(old.count or 0 if old else 0) + int(counts.get(tid, 0)),
                     )
