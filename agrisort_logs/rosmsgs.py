@@ -496,9 +496,9 @@ def encode_detections(
 
     ROS 2 (vision_msgs 4.x): the centre is ``bbox.center.position``, the class
     ``results[0].hypothesis.class_id`` and the track id ``Detection2D.id``. ROS 1 (vision_msgs 0.0.2, Noetic):
-    the centre is ``bbox.center.x/y``, the class is the integer ``results[0].id`` (``int(class_id)`` when
-    ``class_id`` is numeric, else 0), the ``source_img`` is an empty image, and the track ids are dropped
-    since the Noetic ``Detection2D`` has no field for them.
+    the centre is ``bbox.center.x/y`` and the ``source_img`` an empty image. The Noetic ``Detection2D`` has
+    no id field, so a numeric track id goes in the integer ``results[0].id``, where ROS 1 trackers put it;
+    without ids that field is ``int(class_id)`` when ``class_id`` is numeric, else 0.
 
     Args:
         store: Typestore from :func:`make_typestore` for ``ros_version``.
@@ -545,7 +545,10 @@ def encode_detections(
             extra: dict[str, Any] = {"id": track_id}
         else:
             center = _new(store, "geometry_msgs/msg/Pose2D", x=cx, y=cy, theta=0.0)
-            numeric = int(class_id) if class_id.strip().lstrip("+-").isdigit() else 0
+            if ids is not None and track_id.strip().isdigit():
+                numeric = int(track_id)
+            else:
+                numeric = int(class_id) if class_id.strip().lstrip("+-").isdigit() else 0
             result = _new(
                 store,
                 "vision_msgs/msg/ObjectHypothesisWithPose",

@@ -302,16 +302,17 @@ def test_annotations_store_without_foxglove_msgs() -> None:
 
 
 @pytest.mark.parametrize(
-    ("ros_version", "ids", "class_id", "want_class", "want_ids"),
+    ("ros_version", "ids", "class_id", "want_classes", "want_ids"),
     [
-        (2, ["3", "14", "27"], "grape", "grape", ["3", "14", "27"]),
-        (2, None, "grape", "grape", ["", "", ""]),
-        (1, ["3", "14", "27"], "grape", "0", ["", "", ""]),  # Noetic has no track id field
-        (1, None, "7", "7", ["", "", ""]),
+        (2, ["3", "14", "27"], "grape", ["grape"] * 3, ["3", "14", "27"]),
+        (2, None, "grape", ["grape"] * 3, ["", "", ""]),
+        # Noetic has no track id field: the numeric track id goes in results[0].id
+        (1, ["3", "14", "27"], "grape", ["3", "14", "27"], ["", "", ""]),
+        (1, None, "7", ["7"] * 3, ["", "", ""]),
     ],
 )
 def test_detections_round_trip(
-    ros_version: int, ids: list[str] | None, class_id: str, want_class: str, want_ids: list[str]
+    ros_version: int, ids: list[str] | None, class_id: str, want_classes: list[str], want_ids: list[str]
 ) -> None:
     store = make_typestore(ros_version)
     raw = encode_detections(store, ros_version, STAMP_NS, "camera_optical", BOXES, SCORES, ids, class_id)
@@ -336,7 +337,7 @@ def test_detections_round_trip(
         assert det.results[0].hypothesis.score == 0.9
     else:
         assert (det.bbox.center.x, det.bbox.center.y, det.bbox.center.theta) == (30.25, 50.0, 0.0)
-        assert det.results[0].id == int(want_class)
+        assert det.results[0].id == int(want_classes[0])
         assert det.results[0].score == 0.9
         assert det.source_img.data.size == 0
     assert (det.bbox.size_x, det.bbox.size_y) == (40.5, 60.0)
@@ -348,7 +349,7 @@ def test_detections_round_trip(
     np.testing.assert_allclose(decoded.boxes, BOXES)
     np.testing.assert_allclose(decoded.scores, SCORES)
     assert decoded.boxes.dtype == np.float64 and decoded.scores.dtype == np.float64
-    assert decoded.class_ids == [want_class] * 3
+    assert decoded.class_ids == want_classes
     assert decoded.track_ids == want_ids
 
 

@@ -167,6 +167,7 @@ class _File:
         self.metadata_offsets: list[int] = []
         self.damage: list[Damage] = []
         self.indexed = False
+        self.footer_ok = False
         self._read_header()
         try:
             self.indexed = self._read_summary()
@@ -203,7 +204,10 @@ class _File:
         self.fh.seek(self.size - 8 - _FOOTER_LEN)
         foot = self.fh.read(_FOOTER_LEN)
         opcode, length, summary_start, _offsets_start, summary_crc = struct.unpack("<BQQQI", foot)
-        if opcode != _OP_FOOTER or length != 20 or summary_start == 0:
+        if opcode != _OP_FOOTER or length != 20:
+            return False
+        self.footer_ok = True
+        if summary_start == 0:
             return False
         footer_at = self.size - 8 - _FOOTER_LEN
         if not self.data_start <= summary_start <= footer_at:
@@ -316,6 +320,8 @@ class _File:
             pos += 9 + length
 
     def _prescan(self) -> None:
+        if not self.footer_ok:
+            self._note(self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True)
         first, last = None, None
         for offset, opcode, body in self._walk():
             try:

@@ -9,6 +9,7 @@ from agrisort_logs.errors import RecordingError
 from agrisort_logs.recording.bags import RosbagsRecording
 from agrisort_logs.recording.mcapfile import MAGIC, McapRecording
 from agrisort_logs.recording.model import Recording
+from agrisort_logs.recording.ros1scan import Ros1ScanRecording
 from agrisort_logs.recording.sqlite import Db3Recording
 
 __all__ = ["open_recording", "recording_stem"]
@@ -74,7 +75,14 @@ def open_recording(path: str | Path) -> Recording:
     if head.startswith(MAGIC):
         return McapRecording(p)
     if head.startswith(_ROS1_MAGIC[:9]):
-        return RosbagsRecording(p, "ros1")
+        try:
+            return RosbagsRecording(p, "ros1")
+        except RecordingError as err:
+            cause = str(err.__cause__ or err)
+            if not head.startswith(_ROS1_MAGIC) or any(w in cause for w in ("version", "encryption", "magic")):
+                raise
+            # no index (cut off mid-write) or a damaged one: read the records from start to end
+            return Ros1ScanRecording(p, cause)
     if head.startswith(_SQLITE_MAGIC):
         return Db3Recording(p, [p])
     raise RecordingError(
