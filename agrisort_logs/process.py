@@ -71,6 +71,8 @@ class ProcessOptions:
         config: Tracker settings (its fps is used only where frames have no stamps).
         max_pending: Frames of one camera held while waiting for their detections message.
         decode_workers: Threads that decode images (0: decode on the main thread).
+        fast_decode: Decode JPEGs straight to grey at a reduced scale that still covers the camera-motion
+            working width (False: full-size decode, which the estimator then shrinks).
         progress: Show a progress bar.
     """
 
@@ -80,6 +82,7 @@ class ProcessOptions:
     config: TrackerConfig = field(default_factory=lambda: TrackerConfig.preset("default"))
     max_pending: int = 64
     decode_workers: int = 1
+    fast_decode: bool = True
     progress: bool = False
 
 
@@ -278,7 +281,7 @@ class _Camera:
     def __init__(self, info: TopicInfo, opts: ProcessOptions, source: str) -> None:
         self.info = info
         self.tracker = AgriSORT(opts.config)
-        self.work_width = opts.config.cmc_work_width
+        self.work_width = opts.config.cmc_work_width if opts.fast_decode else 0
         self.max_pending = opts.max_pending
         self.summary = CameraSummary(
             image_topic=info.topic,
