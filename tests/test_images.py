@@ -233,12 +233,10 @@ def test_fast_decode_tracks_like_a_full_decode(tmp_path: Path) -> None:
         assert s.cameras[0].frames_decoded == 60 and s.cameras[0].width == 1280
     fast, full = tables
     assert set(fast["track_id"]) == set(full["track_id"])
-    key = lambda t: {
-        (f, i): (x, y, w, h)
-        for f, i, x, y, w, h in zip(
-            t["frame_index"], t["track_id"], t["x"], t["y"], t["w"], t["h"], strict=True
-        )
-    }  # noqa: E731
+    def key(t: dict[str, list[float]]) -> dict[tuple[float, float], tuple[float, ...]]:
+        cols = (t["frame_index"], t["track_id"], t["x"], t["y"], t["w"], t["h"])
+        return {(f, i): (x, y, w, h) for f, i, x, y, w, h in zip(*cols, strict=True)}
+
     a, b = key(fast), key(full)
     common = a.keys() & b.keys()
     assert len(common) >= 0.97 * max(len(a), len(b))
