@@ -148,7 +148,8 @@ class McapWriter(AnnotatedWriter):
         except MessageError as err:
             raise OutputError(f"{self.path}: no definition for {msgtype} ({err})") from err
         enc = ("ros1msg", "ros1") if self.ros_version == 1 else ("ros2msg", "cdr")
-        sid = self._schema(msgtype, enc[0], text.encode())
+        name = msgtype.replace("/msg/", "/") if self.ros_version == 1 else msgtype  # ROS 1 spells pkg/Type
+        sid = self._schema(name, enc[0], text.encode())
         return self._writer.register_channel(topic=topic, message_encoding=enc[1], schema_id=sid, metadata={})
 
     def write(self, out_id: int, log_time: int, data: bytes) -> None:

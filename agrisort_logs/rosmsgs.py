@@ -75,7 +75,7 @@ float64 y
 _FOXGLOVE_IMAGE_ANNOTATIONS = """\
 foxglove_msgs/CircleAnnotation[] circles
 foxglove_msgs/PointsAnnotation[] points
-foxglove_msgs/TextAnnotation[] labels
+foxglove_msgs/TextAnnotation[] texts
 """
 
 _FOXGLOVE_POINTS_ANNOTATION = """\
@@ -442,7 +442,7 @@ def encode_annotations(
         )
     if n == 0:
         _stamp(store, stamp_ns)  # validate the stamp even when there is nothing to draw
-    message = _new(store, ANNOTATIONS_TYPE, circles=[], points=points, labels=labels)
+    message = _new(store, ANNOTATIONS_TYPE, circles=[], points=points, texts=labels)
     return _serialize(store, message, ANNOTATIONS_TYPE, ros_version)
 
 

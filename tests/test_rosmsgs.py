@@ -171,12 +171,12 @@ def test_mcap_ros2_decodes_our_annotations_with_our_schema() -> None:
     raw = encode_annotations(store, 2, STAMP_NS, BOXES, IDS, COASTING, SCORES)
     decoders = generate_dynamic(ANNOTATIONS_TYPE, text)
     msg = decoders[ANNOTATIONS_TYPE](raw)
-    assert len(msg.points) == 3 and len(msg.labels) == 3 and list(msg.circles) == []
+    assert len(msg.points) == 3 and len(msg.texts) == 3 and list(msg.circles) == []
     first = msg.points[0]
     assert first.type == 2
     assert [(p.x, p.y) for p in first.points] == [(10.0, 20.0), (50.5, 20.0), (50.5, 80.0), (10.0, 80.0)]
     assert first.thickness == 2.0
-    assert msg.labels[1].text == "#14 (coasting)"
+    assert msg.texts[1].text == "#14 (coasting)"
     assert first.timestamp.sec * 1_000_000_000 + first.timestamp.nanosec == STAMP_NS
 
 
@@ -204,9 +204,9 @@ def test_annotations_round_trip(ros_version: int) -> None:
     assert isinstance(raw, bytes)
     msg = _deserialize(store, ros_version, raw, ANNOTATIONS_TYPE)
     assert msg.circles == []
-    assert len(msg.points) == len(msg.labels) == 3
+    assert len(msg.points) == len(msg.texts) == 3
     for (x1, y1, x2, y2), track_id, coasting, points, label in zip(
-        BOXES, IDS, COASTING, msg.points, msg.labels, strict=True
+        BOXES, IDS, COASTING, msg.points, msg.texts, strict=True
     ):
         assert points.type == 2  # LINE_LOOP
         assert [(p.x, p.y) for p in points.points] == [(x1, y1), (x2, y1), (x2, y2), (x1, y2)]
@@ -253,7 +253,7 @@ def test_annotation_colour_follows_the_track_across_frames(ros_version: int) -> 
     colour_5_second = _rgba(frame2.points[1].outline_color)[:3]  # now coasting: alpha differs, colour doesn't
     assert colour_5_first == colour_5_second
     assert _rgba(frame1.points[1].outline_color)[:3] != colour_5_first  # a different track, another colour
-    assert _rgba(frame1.labels[0].background_color)[:3] == colour_5_first
+    assert _rgba(frame1.texts[0].background_color)[:3] == colour_5_first
 
 
 @pytest.mark.parametrize("ros_version", VERSIONS)
@@ -262,7 +262,7 @@ def test_annotations_empty(ros_version: int) -> None:
     empty = np.zeros((0,))
     raw = encode_annotations(store, ros_version, STAMP_NS, np.zeros((0, 4)), empty, empty, empty)
     msg = _deserialize(store, ros_version, raw, ANNOTATIONS_TYPE)
-    assert (msg.circles, msg.points, msg.labels) == ([], [], [])
+    assert (msg.circles, msg.points, msg.texts) == ([], [], [])
 
 
 @pytest.mark.parametrize(
