@@ -180,6 +180,13 @@ def _pick_cameras(rec: Recording, decoder: MessageDecoder, wanted: list[str]) ->
             info, kind = cams[topic]
             if kind == DEPTH:
                 raise EncodingError(f"{rec.path}: {topic} is a depth image topic; pick a colour image topic")
+            if kind is None:
+                first = _first_messages(rec, {info.id}, decoder).get(info.id)
+                what = f"encoding {first.encoding!r}" if first is not None else "first message cannot be read"
+                raise EncodingError(
+                    f"{rec.path}: {topic}: image {what} is not supported; "
+                    "use rgb8, bgr8, rgba8, bgra8, mono8, mono16, Bayer, YUV 4:2:2, jpeg or png"
+                )
             chosen.append(info)
         return chosen
     colour = [info for info, kind in cams.values() if kind == "color"]

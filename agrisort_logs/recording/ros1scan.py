@@ -76,7 +76,7 @@ def _records(buf: bytes | memoryview, partial: bool) -> Iterator[tuple[dict[str,
 
 def _time(raw: bytes) -> int:
     sec, nsec = struct.unpack("<II", raw)
-    return sec * 1_000_000_000 + nsec
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
 class Ros1ScanRecording(Recording):
@@ -188,7 +188,7 @@ class Ros1ScanRecording(Recording):
             return
         ch = _fields(data)
         typ = ch.get("type", b"").decode("utf-8", errors="replace")
-        meta = {}
+        meta: dict[str, str] = {}
         for key in ("callerid", "latching"):
             if key in ch:
                 meta[key] = ch[key].decode("utf-8", errors="replace")

@@ -39,6 +39,7 @@ class Db3Recording(Recording):
         try:
             for f in files:
                 db = sqlite3.connect(f"file:{quote(str(f.resolve()))}?mode=ro&immutable=1", uri=True)
+                db.text_factory = lambda raw: raw.decode("utf-8", errors="replace")
                 self._dbs.append((f, db, {}))
                 defs: dict[str, tuple[str, str]] = {}
                 tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
@@ -70,7 +71,7 @@ class Db3Recording(Recording):
                         definition=text.encode(),
                         count=(old.count or 0 if old else 0) + int(counts.get(tid, 0)),
                     )
-        except sqlite3.Error as err:
+        except (sqlite3.Error, ValueError, TypeError, OverflowError) as err:
             self.close()
             raise RecordingError(f"{path}: not a readable ROS 2 SQLite bag ({err}); check the file") from err
 
@@ -84,8 +85,12 @@ class Db3Recording(Recording):
         """(first, last) message time in nanoseconds."""
         lo: int | None = None
         hi: int | None = None
-        for _f, db, _ in self._dbs:
-            a, b = db.execute("SELECT MIN(timestamp), MAX(timestamp) FROM messages").fetchone()
+        for f, db, _ in self._dbs:
+            try:
+                a, b = db.execute("SELECT MIN(timestamp), MAX(timestamp) FROM messages").fetchone()
+            except (sqlite3.Error, ValueError, TypeError) as err:
+                self.damage.append(Damage(-1, f"{f.name}: time range unreadable ({err})", False))
+                continue
             if a is not None:
                 lo = a if lo is None else min(lo, a)
                 hi = b if hi is None else max(hi, b)
@@ -106,7 +111,7 @@ class Db3Recording(Recording):
                 )
                 for tid, stamp, data in cur:
                     yield RawMessage(local[int(tid)], int(stamp), int(stamp), 0, bytes(data))
-            except sqlite3.Error as err:
+            except (sqlite3.Error, ValueError, TypeError, OverflowError) as err:
                 self.damage.append(Damage(-1, f"{f.name}: reading stopped at a damaged part ({err})", False))
 
     def close(self) -> None:
