@@ -321,7 +321,9 @@ class _File:
 
     def _prescan(self) -> None:
         if not self.footer_ok:
-            self._note(self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True)
+            self._note(
+                self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True
+            )
         first, last = None, None
         for offset, opcode, body in self._walk():
             try:

@@ -79,7 +79,9 @@ def open_recording(path: str | Path) -> Recording:
             return RosbagsRecording(p, "ros1")
         except RecordingError as err:
             cause = str(err.__cause__ or err)
-            if not head.startswith(_ROS1_MAGIC) or any(w in cause for w in ("version", "encryption", "magic")):
+            if not head.startswith(_ROS1_MAGIC) or any(
+                w in cause for w in ("version", "encryption", "magic")
+            ):
                 raise
             # no index (cut off mid-write) or a damaged one: read the records from start to end
             return Ros1ScanRecording(p, cause)

@@ -28,7 +28,7 @@ _REORDER_WINDOW = 512
 _MAX_RECORD = 1 << 31
 
 
-class _Cut(Exception):
+class _CutError(Exception):
     """The data ends inside a record (internal)."""
 
 
@@ -51,22 +51,22 @@ def _fields(buf: bytes | memoryview) -> dict[str, bytes]:
 
 
 def _records(buf: bytes | memoryview, partial: bool) -> Iterator[tuple[dict[str, bytes], memoryview]]:
-    """(header fields, data) of the records in ``buf``; an incomplete last record ends it quietly if partial."""
+    """(header fields, data) of the records in ``buf``; ``partial`` ends quietly at an incomplete one."""
     view = memoryview(buf)
     pos, n = 0, len(buf)
     while pos < n:
         try:
             if pos + 4 > n:
-                raise _Cut
+                raise _CutError
             (hlen,) = struct.unpack_from("<I", view, pos)
             if hlen > n - pos - 8:
-                raise _Cut
+                raise _CutError
             header = _fields(view[pos + 4 : pos + 4 + hlen])
             (dlen,) = struct.unpack_from("<I", view, pos + 4 + hlen)
             start = pos + 8 + hlen
             if dlen > n - start:
-                raise _Cut
-        except _Cut:
+                raise _CutError
+        except _CutError:
             if partial:
                 return
             raise ValueError("a record runs past the end of its chunk") from None
@@ -99,10 +99,14 @@ class Ros1ScanRecording(Recording):
             self._fh: BinaryIO = path.open("rb")
             self._size = path.stat().st_size
         except OSError as err:
-            raise RecordingError(f"{path}: cannot open ({err.strerror}); check the path and permissions") from err
+            raise RecordingError(
+                f"{path}: cannot open ({err.strerror}); check the path and permissions"
+            ) from err
         if self._fh.read(len(_MAGIC)) != _MAGIC:
             self._fh.close()
-            raise RecordingError(f"{path}: not a ROS 1 bag (format 2.0); give an .mcap file, a bag folder or a .bag")
+            raise RecordingError(
+                f"{path}: not a ROS 1 bag (format 2.0); give an .mcap file, a bag folder or a .bag"
+            )
         self._reason = reason
         self._topics: dict[int, TopicInfo] = {}
         self._counts: dict[int, int] = {}
@@ -145,7 +149,9 @@ class Ros1ScanRecording(Recording):
                 return
             (hlen,) = struct.unpack("<I", head)
             if hlen > min(self._size - pos - 8, _MAX_RECORD):
-                self._note(pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True)
+                self._note(
+                    pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True
+                )
                 return
             try:
                 header = _fields(fh.read(hlen))
@@ -176,7 +182,11 @@ class Ros1ScanRecording(Recording):
                     if cut:
                         return
                 if cut:
-                    self._note(pos, f"file ends inside the chunk at byte {pos}; its {n} whole records were kept", True)
+                    self._note(
+                        pos,
+                        f"file ends inside the chunk at byte {pos}; its {n} whole records were kept",
+                        True,
+                    )
                     return
             elif op in (_OP_CONNECTION, _OP_MSG):
                 yield pos, header, data
