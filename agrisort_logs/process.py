@@ -70,6 +70,7 @@ class ProcessOptions:
         detections_files: MOT det.txt file per image topic (key "" means the only camera).
         config: Tracker settings (its fps is used only where frames have no stamps).
         max_pending: Frames of one camera held while waiting for their detections message.
+        max_pending_bytes: Bytes of image data of one camera held while waiting (raw images are big).
         decode_workers: Threads that decode images (0: decode on the main thread).
         fast_decode: Decode JPEGs straight to grey at a reduced scale that still covers the camera-motion
             working width (False: full-size decode, which the estimator then shrinks).
@@ -81,6 +82,7 @@ class ProcessOptions:
     detections_files: dict[str, Path] = field(default_factory=dict)
     config: TrackerConfig = field(default_factory=lambda: TrackerConfig.preset("default"))
     max_pending: int = 64
+    max_pending_bytes: int = 64 << 20
     decode_workers: int = 1
     fast_decode: bool = True
     progress: bool = False
@@ -290,6 +292,8 @@ class _Camera:
         self.tracker = AgriSORT(opts.config)
         self.work_width = opts.config.cmc_work_width if opts.fast_decode else 0
         self.max_pending = opts.max_pending
+        self.max_pending_bytes = opts.max_pending_bytes
+        self.pending_bytes = 0
         self.summary = CameraSummary(
             image_topic=info.topic,
             msgtype=info.msgtype,
@@ -318,12 +322,15 @@ class _Camera:
                 frame.scores = fd.scores
                 frame.class_ids = ["grape"] * len(fd.scores)
         self.pending.append(frame)
+        self.pending_bytes += len(img.data)
 
     def on_detections(
         self, stamp_ns: int, boxes: NDArray[np.float64], scores: NDArray[np.float64], cls: list[str]
     ) -> None:
         self.dets[stamp_ns] = (boxes, scores, cls)
         self.latest_det_stamp = max(self.latest_det_stamp, stamp_ns)
+        while len(self.dets) > 4 * self.max_pending:  # stamps that match no image: keep the newest
+            del self.dets[min(self.dets)]
 
     def ready(self, final: bool) -> list[_Frame]:
         """Frames whose detections are settled, in order."""
@@ -335,12 +342,16 @@ class _Camera:
                 if hit is not None:
                     f.boxes, f.scores, f.class_ids = hit
                 elif not (
-                    final or self.latest_det_stamp > f.stamp_ns or len(self.pending) > self.max_pending
+                    final
+                    or self.latest_det_stamp > f.stamp_ns
+                    or len(self.pending) > self.max_pending
+                    or self.pending_bytes > self.max_pending_bytes
                 ):
                     break
                 else:
                     self.summary.frames_without_detections += 1
             out.append(self.pending.popleft())
+            self.pending_bytes -= len(f.img.data)
         if out and self.dets:
             last = out[-1].stamp_ns
             for s in [s for s in self.dets if s <= last]:
