@@ -15,6 +15,10 @@ from tracker import CMC_METHODS, PRESETS, TrackerConfig, TrackerError
 __all__ = ["main"]
 
 
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="agrisort-logs",
@@ -123,7 +127,7 @@ def _process(args: argparse.Namespace) -> int:
         try:
             summary = process_recording(rec, args.out, opts)
         except (AgrisortLogsError, TrackerError) as err:
-            print(f"agrisort-logs: error: {err}", file=sys.stderr)
+            print(f"agrisort-logs: error: {_one_line(err)}", file=sys.stderr)
             failed += 1
             continue
         if args.json:
@@ -233,7 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             _demo(args)
     except (AgrisortLogsError, TrackerError) as err:
-        print(f"agrisort-logs: error: {err}", file=sys.stderr)
+        print(f"agrisort-logs: error: {_one_line(err)}", file=sys.stderr)
         return 2
     return 0
 

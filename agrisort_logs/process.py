@@ -317,8 +317,7 @@ class _Camera:
         if self.file_dets is not None:
             fd = self.file_dets.get(frame.index + 1)
             if fd is not None:
-                b = fd.boxes
-                frame.boxes = np.column_stack([b[:, 0], b[:, 1], b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]])
+                frame.boxes = fd.boxes  # already [x1, y1, x2, y2]
                 frame.scores = fd.scores
                 frame.class_ids = ["grape"] * len(fd.scores)
         self.pending.append(frame)
@@ -412,7 +411,12 @@ class _Run:
                     cams[t.id] = cam
         cameras = list(dict.fromkeys(cams.values()))
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputError(
+                f"{self.out_dir}: cannot create the output folder ({err.strerror}); choose another --out"
+            ) from err
         writer = self._writer()
         tracks_tab = TableWriter(self.out_dir / "tracks.parquet", TRACKS_SCHEMA)
         dets_tab = TableWriter(self.out_dir / "detections.parquet", DETECTIONS_SCHEMA)

@@ -43,7 +43,7 @@ class TableWriter:
         rows_per_group: Rows buffered before a row group is written (bounds memory).
     """
 
-    def __init__(self, path: Path, schema: pa.Schema, rows_per_group: int = 65536) -> None:
+    def __init__(self, path: Path, schema: pa.Schema, rows_per_group: int = 16384) -> None:
         self.path = path
         self.schema = schema
         self.rows = 0

@@ -76,7 +76,7 @@ def _message(body: bytes | memoryview) -> tuple[int, int, int, int, bytes]:
     return channel_id, sequence, log_time, publish_time, bytes(body[22:])
 
 
-def _inner_records(data: bytes, partial: bool) -> Iterator[tuple[int, memoryview]]:
+def _inner_records(data: bytes | memoryview, partial: bool) -> Iterator[tuple[int, memoryview]]:
     """The records inside a chunk's (decompressed) data; ``partial`` stops quietly at an incomplete one."""
     view = memoryview(data)
     pos, end = 0, len(data)
@@ -101,7 +101,7 @@ class _ChunkHead:
     uncompressed_size: int
     crc: int
     compression: str
-    data: bytes
+    data: bytes | memoryview
 
 
 def _chunk(body: bytes, partial: bool) -> _ChunkHead:
@@ -116,10 +116,10 @@ def _chunk(body: bytes, partial: bool) -> _ChunkHead:
         raise _BadRecordError("damaged chunk header") from err
     if not partial and dlen != len(body) - pos:
         raise _BadRecordError("chunk data length does not match the record length")
-    return _ChunkHead(start, end, usize, crc, compression, bytes(body[pos : pos + dlen]))
+    return _ChunkHead(start, end, usize, crc, compression, memoryview(body)[pos : pos + dlen])
 
 
-def _decompress(head: _ChunkHead, partial: bool) -> bytes:
+def _decompress(head: _ChunkHead, partial: bool) -> bytes | memoryview:
     try:
         if head.compression == "":
             data = head.data
@@ -168,6 +168,7 @@ class _File:
         self.damage: list[Damage] = []
         self.indexed = False
         self.footer_ok = False
+        self.bad_chunks: set[int] = set()
         self._read_header()
         try:
             self.indexed = self._read_summary()
@@ -246,7 +247,10 @@ class _File:
                 or head[0] != _OP_CHUNK
                 or struct.unpack_from("<Q", head, 1)[0] + 9 != ci.chunk_length
             ):
-                return False
+                if summary_crc == 0:
+                    return False  # an unverified index that does not fit the file: stream it instead
+                # the summary's CRC holds, so the chunk is what is damaged
+                self.bad_chunks.add(ci.chunk_start_offset)
         if stats is not None:
             self.counts = dict(stats.channel_message_counts)
             if stats.message_count:
@@ -388,6 +392,12 @@ class _File:
             while i < len(pending) and (not heap or pending[i].message_start_time <= heap[0][0]):
                 ci = pending[i]
                 i += 1
+                if ci.chunk_start_offset in self.bad_chunks:
+                    off = ci.chunk_start_offset
+                    self._note(
+                        off, f"chunk at byte {off} skipped: its record header does not match the index", False
+                    )
+                    continue
                 self.fh.seek(ci.chunk_start_offset + 9)
                 body = self.fh.read(ci.chunk_length - 9)
                 for k, (opcode, rec) in enumerate(
@@ -416,9 +426,13 @@ class _File:
         length = struct.unpack_from("<Q", head, 1)[0]
         if length > self.size - offset - 9:
             return None
+        body = self.fh.read(length)
         try:
-            rec = _parse(McapAttachment, self.fh.read(length))
-        except _BadRecordError:
+            rec = _parse(McapAttachment, body)
+            (crc,) = struct.unpack_from("<I", body, len(body) - 4)
+            if crc != 0 and zlib.crc32(body[:-4]) != crc:  # the CRC covers the record's fields
+                raise _BadRecordError("attachment CRC mismatch")
+        except (_BadRecordError, struct.error):
             self._note(offset, f"damaged attachment at byte {offset} skipped", False)
             return None
         return Attachment(rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data)
@@ -520,6 +534,8 @@ class McapRecording(Recording):
             for f, local in zip(self._files, self._local, strict=True):
                 wanted = None if topic_ids is None else {c for c, t in local.items() if t in topic_ids}
                 for log_time, cid, seq, pub, data in f.messages(wanted):
+                    if self.message_compression:
+                        data = self._decompress(data)
                     yield RawMessage(local[cid], log_time, pub, seq, data)
         except OSError as err:
             raise RecordingError(

@@ -8,6 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+import zstandard
+
+from agrisort_logs.errors import RecordingError
+
 __all__ = ["Attachment", "Damage", "RawMessage", "Recording", "TopicInfo", "normalise_type"]
 
 
@@ -108,6 +112,8 @@ class Recording(ABC):
         ros_version: 1 or 2 (what the annotated output will be).
         profile: The MCAP profile ("" for bags).
         damage: What could not be read, filled as reading goes on (and up front where a file has no index).
+        message_compression: "zstd" where a ROS 2 bag compresses each message; :meth:`messages` then
+            yields them decompressed.
     """
 
     path: Path
@@ -117,6 +123,7 @@ class Recording(ABC):
 
     def __init__(self) -> None:
         self.damage: list[Damage] = []
+        self.message_compression = ""  # "zstd" for ROS 2 bags with compression_mode: message
 
     @property
     def truncated(self) -> bool:
@@ -140,6 +147,15 @@ class Recording(ABC):
         Args:
             topic_ids: Only these topics (None: all).
         """
+
+    def _decompress(self, data: bytes) -> bytes:
+        """Undo a ROS 2 bag's per-message compression (zstd)."""
+        try:
+            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        except zstandard.ZstdError as err:
+            raise RecordingError(
+                f"{self.path}: a message does not decompress ({err}); the bag is damaged"
+            ) from err
 
     def attachments(self) -> Iterator[Attachment]:
         """The attachments, one at a time (none for bags)."""

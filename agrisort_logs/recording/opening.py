@@ -38,6 +38,19 @@ def _bag_files(folder: Path) -> list[str]:
     return [m.strip().strip("'\"") for m in re.findall(r"-\s*(.+)", block.group(1))]
 
 
+def _message_compression(folder: Path) -> str:
+    """The per-message compression format metadata.yaml declares ("" for none)."""
+    meta = folder / "metadata.yaml"
+    if not meta.is_file():
+        return ""
+    text = meta.read_text(encoding="utf-8", errors="replace")
+    mode = re.search(r"compression_mode:\s*['\"]?(\w*)", text)
+    fmt = re.search(r"compression_format:\s*['\"]?(\w*)", text)
+    if mode is None or fmt is None or mode.group(1).lower() != "message":
+        return ""
+    return fmt.group(1).lower()
+
+
 def open_recording(path: str | Path) -> Recording:
     """Open an MCAP file, a ROS 2 bag folder (MCAP or SQLite storage), a ``.db3`` file or a ROS 1 bag.
 
@@ -61,11 +74,20 @@ def open_recording(path: str | Path) -> Recording:
                 f"{p}: storage file {files[0].name} is compressed or of an unknown kind; "
                 "decompress the bag (ros2 bag convert) and retry"
             )
+        compression = _message_compression(p)
+        if compression not in ("", "zstd"):
+            raise RecordingError(
+                f"{p}: messages compressed with {compression!r}; decompress the bag and retry"
+            )
+        rec: Recording | None = None
         if files and all(f.suffix == ".db3" for f in files):
-            return Db3Recording(p, files)
+            rec = Db3Recording(p, files)
         mcaps = [f for f in files if f.suffix == ".mcap"]
-        if mcaps:
-            return McapRecording(p, mcaps, kind="ros2-mcap")
+        if rec is None and mcaps:
+            rec = McapRecording(p, mcaps, kind="ros2-mcap")
+        if rec is not None:
+            rec.message_compression = compression
+            return rec
         if listed:
             raise RecordingError(
                 f"{p}: metadata.yaml lists {listed[0].name}, which is missing; the bag is incomplete"

@@ -73,7 +73,8 @@ class Db3Recording(Recording):
                     )
         except (sqlite3.Error, ValueError, TypeError, OverflowError) as err:
             self.close()
-            raise RecordingError(f"{path}: not a readable ROS 2 SQLite bag ({err}); check the file") from err
+            what = " ".join(str(err).split())  # sqlite quotes schema statements, newlines included
+            raise RecordingError(f"{path}: not a readable ROS 2 SQLite bag ({what}); check the file") from err
 
     @property
     def topics(self) -> dict[int, TopicInfo]:
@@ -110,7 +111,10 @@ class Db3Recording(Recording):
                     wanted,
                 )
                 for tid, stamp, data in cur:
-                    yield RawMessage(local[int(tid)], int(stamp), int(stamp), 0, bytes(data))
+                    raw = bytes(data)
+                    if self.message_compression:
+                        raw = self._decompress(raw)
+                    yield RawMessage(local[int(tid)], int(stamp), int(stamp), 0, raw)
             except (sqlite3.Error, ValueError, TypeError, OverflowError) as err:
                 self.damage.append(Damage(-1, f"{f.name}: reading stopped at a damaged part ({err})", False))
 
