@@ -6,6 +6,7 @@ import argparse
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 from pathlib import Path
 
 from agrisort_logs import __version__
@@ -19,8 +20,15 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other error of the tool."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"agrisort-logs: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="agrisort-logs",
         description="Track grape bunches with AgriSORT and score the tracks.",
     )
