@@ -6,8 +6,8 @@ import argparse
 import logging
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
 from pathlib import Path
+from typing import NoReturn
 
 from agrisort_logs import __version__
 from agrisort_logs.errors import AgrisortLogsError, UsageError
@@ -16,7 +16,7 @@ from tracker import CMC_METHODS, PRESETS, TrackerConfig, TrackerError
 __all__ = ["main"]
 
 
-def _one_line(err: BaseException) -> str:
+def _one_line(err: BaseException | str) -> str:
     return " ".join(str(err).split())
 
 
