@@ -9,8 +9,8 @@ from typing import Any
 
 from agrisort_logs.decoding import MessageDecoder
 from agrisort_logs.images import compressed_size
-from agrisort_logs.process import _first_messages, find_cameras
 from agrisort_logs.recording import open_recording
+from agrisort_logs.topics import find_cameras, first_messages
 
 __all__ = ["InspectReport", "TopicReport", "inspect_recording"]
 
@@ -79,7 +79,7 @@ def inspect_recording(path: str | Path) -> InspectReport:
     with open_recording(path) as rec:
         decoder = MessageDecoder(rec.ros_version)
         cams = find_cameras(rec, decoder)
-        first = _first_messages(rec, {info.id for info, _ in cams.values()}, decoder)
+        first = first_messages(rec, {info.id for info, _ in cams.values()}, decoder)
         tr = rec.time_range
         report = InspectReport(
             path=str(rec.path),

@@ -26,15 +26,13 @@ from numpy.typing import NDArray
 from agrisort_logs import __version__
 from agrisort_logs.annotated import AnnotatedWriter, BagWriter, McapWriter
 from agrisort_logs.decoding import MessageDecoder
-from agrisort_logs.errors import EncodingError, FrameError, MessageError, OutputError, TopicError, UsageError
+from agrisort_logs.errors import EncodingError, FrameError, MessageError, OutputError
 from agrisort_logs.files import temp_beside
 from agrisort_logs.images import (
-    DEPTH,
     IMAGE_TYPES,
     DecodedFrame,
     ImageMessage,
     decode_image,
-    image_kind,
     image_message,
     jpeg_size,
     reduction_for,
@@ -50,9 +48,10 @@ from agrisort_logs.rosmsgs import (
     make_typestore,
 )
 from agrisort_logs.tables import DETECTIONS_SCHEMA, TRACKS_SCHEMA, TableWriter
+from agrisort_logs.topics import detection_topics, pick_cameras
 from tracker import AgriSORT, TrackerConfig, Tracks
 
-__all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "find_cameras", "process_recording"]
+__all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "process_recording"]
 
 log = logging.getLogger(__name__)
 
@@ -129,129 +128,6 @@ class ProcessSummary:
     def to_json(self) -> str:
         """The summary as indented JSON."""
         return json.dumps(asdict(self), indent=2, sort_keys=False)
-
-
-def _first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> dict[int, ImageMessage | None]:
-    """The first message of each topic in ``ids``, read as an image (None where unreadable or absent)."""
-    out: dict[int, ImageMessage | None] = {}
-    if not ids:
-        return out
-    for msg in rec.messages(ids):
-        if msg.topic_id in out:
-            continue
-        info = rec.topics[msg.topic_id]
-        try:
-            out[msg.topic_id] = image_message(
-                info.msgtype, decoder.decode(info, msg.data), encoding=info.encoding
-            )
-        except (MessageError, FrameError, EncodingError):
-            out[msg.topic_id] = None
-        if len(out) == len(ids):
-            break
-    return out
-
-
-def find_cameras(rec: Recording, decoder: MessageDecoder) -> dict[str, tuple[TopicInfo, str | None]]:
-    """Image topics of a recording with their kind (``color``, ``grey``, ``depth`` or None when unknown).
-
-    The kind comes from the first message's encoding or format.
-    """
-    ids = {t.id for t in rec.topics.values() if t.msgtype in IMAGE_TYPES and (t.count is None or t.count > 0)}
-    first = _first_messages(rec, ids, decoder)
-    out: dict[str, tuple[TopicInfo, str | None]] = {}
-    for tid in sorted(ids):
-        info = rec.topics[tid]
-        img = first.get(tid)
-        kind = None if img is None else image_kind(img.encoding, img.compressed)
-        if kind is None and "depth" in info.topic.lower():
-            kind = DEPTH
-        out.setdefault(info.topic, (info, kind))
-    return out
-
-
-def _pick_cameras(rec: Recording, decoder: MessageDecoder, wanted: list[str]) -> list[TopicInfo]:
-    cams = find_cameras(rec, decoder)
-    listing = ", ".join(f"{t} ({k or 'unknown'})" for t, (_, k) in cams.items()) or "none"
-    if wanted:
-        chosen = []
-        for topic in wanted:
-            if topic not in cams:
-                names = {t.topic for t in rec.topics.values()}
-                what = "is not an image topic" if topic in names else "is not in the recording"
-                raise TopicError(f"{rec.path}: topic {topic} {what}; image topics: {listing}")
-            info, kind = cams[topic]
-            if kind == DEPTH:
-                raise EncodingError(f"{rec.path}: {topic} is a depth image topic; pick a colour image topic")
-            if kind is None:
-                first = _first_messages(rec, {info.id}, decoder).get(info.id)
-                what = f"encoding {first.encoding!r}" if first is not None else "first message cannot be read"
-                raise EncodingError(
-                    f"{rec.path}: {topic}: image {what} is not supported; "
-                    "use rgb8, bgr8, rgba8, bgra8, mono8, mono16, Bayer, YUV 4:2:2, jpeg or png"
-                )
-            chosen.append(info)
-        return chosen
-    colour = [info for info, kind in cams.values() if kind == "color"]
-    if len(colour) == 1:
-        return colour
-    if not colour:
-        raise TopicError(
-            f"{rec.path}: no colour image topic found (image topics: {listing}); use --image-topic"
-        )
-    raise TopicError(
-        f"{rec.path}: several colour image topics ({listing}); pick them with --image-topic (repeatable)"
-    )
-
-
-def _namespace(topic: str) -> str:
-    parts = [p for p in topic.split("/") if p]
-    return parts[0] if len(parts) > 1 else ""
-
-
-def _detection_topics(rec: Recording, cams: list[TopicInfo], opts: ProcessOptions) -> dict[str, TopicInfo]:
-    by_name: dict[str, TopicInfo] = {}
-    for t in rec.topics.values():
-        by_name.setdefault(t.topic, t)
-    det_like = {n: t for n, t in by_name.items() if t.msgtype.endswith("/Detection2DArray")}
-    out: dict[str, TopicInfo] = {}
-    given = dict(opts.detections_topics)
-    if "" in given:
-        if len(cams) > 1:
-            raise UsageError(
-                "--detections-topic needs the IMAGE_TOPIC=DETECTIONS_TOPIC form with several cameras"
-            )
-        given[cams[0].topic] = given.pop("")
-    for image_topic, det_topic in given.items():
-        if image_topic not in {c.topic for c in cams}:
-            raise UsageError(f"--detections-topic names {image_topic}, which is not a processed image topic")
-        if det_topic not in by_name:
-            raise TopicError(
-                f"{rec.path}: detections topic {det_topic} is not in the recording; "
-                f"Detection2DArray topics: {', '.join(det_like) or 'none'}"
-            )
-        if det_topic not in det_like:
-            raise TopicError(
-                f"{rec.path}: {det_topic} is {by_name[det_topic].msgtype}, not a Detection2DArray"
-            )
-        out[image_topic] = det_like[det_topic]
-    files = set(opts.detections_files)
-    if len(cams) == 1 and "" in files:
-        files = {cams[0].topic}
-    for cam in cams:
-        if cam.topic in out or cam.topic in files:
-            continue
-        if len(cams) == 1 and len(det_like) == 1:
-            out[cam.topic] = next(iter(det_like.values()))
-            continue
-        same_ns = [t for n, t in det_like.items() if _namespace(n) and _namespace(n) == _namespace(cam.topic)]
-        if len(same_ns) == 1:
-            out[cam.topic] = same_ns[0]
-            continue
-        raise UsageError(
-            f"{rec.path}: no detections for {cam.topic}; pass --detections-topic "
-            f"(Detection2DArray topics: {', '.join(det_like) or 'none'}) or --detections det.txt"
-        )
-    return out
 
 
 @dataclass
@@ -388,8 +264,8 @@ class _Run:
     def run(self) -> ProcessSummary:
         t_start = time.perf_counter()
         rec, opts = self.rec, self.opts
-        cams_info = _pick_cameras(rec, self.decoder, opts.image_topics)
-        det_topics = _detection_topics(rec, cams_info, opts)
+        cams_info = pick_cameras(rec, self.decoder, opts.image_topics)
+        det_topics = detection_topics(rec, cams_info, opts.detections_topics, opts.detections_files)
         cams: dict[int, _Camera] = {}
         by_det: dict[int, list[_Camera]] = {}
         files = dict(opts.detections_files)
