@@ -3,6 +3,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.mot import read_detections, read_sequence_info
@@ -37,3 +38,42 @@ def test_u_turn_keeps_ids_with_world_memory(demo_seq: Path) -> None:
     n_gt = len(np.unique(gt[:, 1]))
     assert abs(counts["default"] - n_gt) <= 1
     assert counts["paper"] > counts["default"]  # without memory, bunches seen again get new IDs
+
+
+def test_demo_command_processes_its_own_field_recording(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The README's main command: a self-written ROS 2 MCAP field recording, processed end to end, scored."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from agrisort_logs.cli import main
+
+    assert main(["demo", "--out", str(tmp_path), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    recording = tmp_path / "recordings" / "demo_row.mcap"
+    with recording.open("rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        assert summary is not None
+        types = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert types == {
+        "/camera/color/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+        "/camera/detections": "vision_msgs/msg/Detection2DArray",
+    }
+    processed = tmp_path / "processed" / "demo_row"
+    assert {p.name for p in processed.iterdir()} == {
+        "annotated.mcap",
+        "tracks.parquet",
+        "detections.parquet",
+        "summary.json",
+    }
+    run = json.loads((processed / "summary.json").read_text())
+    cam = run["cameras"][0]
+    assert cam["frames_decoded"] == 150 and cam["frames_without_detections"] == 0 and not run["truncated"]
+    combined = next(line for line in out.splitlines() if line.startswith("| COMBINED"))
+    cells = [c.strip() for c in combined.strip("|").split("|")]
+    mota, idf1, hota = (float(c.rstrip("%")) for c in cells[1:4])
+    assert idf1 > 90 and mota > 85 and hota > 80, combined
