@@ -1,8 +1,15 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# CI runs the property tests on a fixed set of examples (derandomized), so that a submission's CI is
+# reproducible; a local run draws new examples each time and so keeps looking for new failures.
+settings.register_profile("ci", derandomize=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 from agrisort_logs.demo import DemoSpec, render_demo
 

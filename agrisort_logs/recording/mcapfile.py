@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, TypeVar
+from typing import TypeVar
 
 import lz4.frame
 import zstandard
@@ -29,7 +29,15 @@ from mcap.records import Attachment as McapAttachment
 from mcap.records import Channel, ChunkIndex, Header, Metadata, Schema, Statistics
 
 from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.model import Attachment, Damage, RawMessage, Recording, TopicInfo, normalise_type
+from agrisort_logs.recording.model import (
+    Attachment,
+    Damage,
+    RawMessage,
+    Recording,
+    TopicInfo,
+    normalise_type,
+    open_checked,
+)
 
 __all__ = ["MAGIC", "McapRecording", "is_mcap"]
 
@@ -49,6 +57,11 @@ def is_mcap(path: Path) -> bool:
             return fh.read(8) == MAGIC
     except OSError:
         return False
+
+
+def _plausible_opcode(opcode: int) -> bool:
+    """True for the MCAP record kinds (0x01-0x0f) and the private ones (0x80-0xff)."""
+    return 0x01 <= opcode <= 0x0F or opcode >= 0x80
 
 
 class _BadRecordError(Exception):
@@ -145,18 +158,7 @@ class _File:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        try:
-            self.fh: BinaryIO = path.open("rb")
-            self.size = path.stat().st_size
-        except OSError as err:
-            raise RecordingError(
-                f"{path}: cannot open ({err.strerror}); check the path and permissions"
-            ) from err
-        if self.fh.read(8) != MAGIC:
-            self.fh.close()
-            raise RecordingError(
-                f"{path}: not an MCAP file (bad magic); pass an .mcap file, a bag folder or a .bag"
-            )
+        self.fh, self.size = open_checked(path, MAGIC, "an MCAP file (bad magic)")
         self.profile = ""
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -168,16 +170,25 @@ class _File:
         self.damage: list[Damage] = []
         self.indexed = False
         self.footer_ok = False
+        self.has_summary = False
         self.bad_chunks: set[int] = set()
-        self._read_header()
         try:
-            self.indexed = self._read_summary()
-        except _BadRecordError:
-            self.indexed = False
-        if not self.indexed:
-            self.schemas, self.channels, self.counts = {}, {}, {}
-            self.attachment_offsets, self.metadata_offsets = [], []
-            self._prescan()
+            self._read_header()
+            try:
+                self.indexed = self._read_summary()
+            except _BadRecordError:
+                self.indexed = False
+            if not self.indexed:
+                self.schemas, self.channels, self.counts = {}, {}, {}
+                self.attachment_offsets, self.metadata_offsets = [], []
+                self.chunk_indexes, self.bad_chunks = [], set()
+                self._prescan()
+        except OSError as err:
+            self.fh.close()
+            raise RecordingError(f"{path}: read error ({err.strerror}); check the disk and the file") from err
+        except RecordingError:
+            self.fh.close()
+            raise
 
     # -- reading the index -------------------------------------------------
     def _read_header(self) -> None:
@@ -189,9 +200,15 @@ class _File:
         opcode, length = struct.unpack("<BQ", head)
         if opcode != _OP_HEADER or length > self.size - 17:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read")
+        body = self.fh.read(length)
         try:
-            header = _parse(Header, self.fh.read(length))
-        except _BadRecordError as err:
+            header = _parse(Header, body)
+            # profile and library are the whole record: a damaged length would misplace the data section
+            profile_len = struct.unpack_from("<I", body, 0)[0]
+            (library_len,) = struct.unpack_from("<I", body, 4 + profile_len)
+            if 8 + profile_len + library_len != length:
+                raise _BadRecordError("header fields do not fill the header record")
+        except (_BadRecordError, struct.error) as err:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read") from err
         self.profile = str(getattr(header, "profile", ""))
         self.data_start = 8 + 9 + length
@@ -210,6 +227,7 @@ class _File:
         self.footer_ok = True
         if summary_start == 0:
             return False
+        self.has_summary = True
         footer_at = self.size - 8 - _FOOTER_LEN
         if not self.data_start <= summary_start <= footer_at:
             return False
@@ -291,11 +309,15 @@ class _File:
                 self._note(pos, f"file ends inside a record header at byte {pos} (cut off mid-write)", True)
                 return
             opcode, length = struct.unpack("<BQ", head)
-            if opcode in (_OP_DATA_END, _OP_FOOTER):
+            if not _plausible_opcode(opcode):
+                self._note(
+                    pos, f"unknown record kind 0x{opcode:02x} at byte {pos}; reading stopped there", True
+                )
                 return
             remaining = self.size - pos - 9
             if length > remaining or (opcode == _OP_CHUNK and length > _MAX_CHUNK):
-                if opcode == _OP_CHUNK and length <= _MAX_CHUNK:
+                if opcode == _OP_CHUNK and length <= _MAX_CHUNK and not self.footer_ok:
+                    # a file cut off mid-write: keep the whole records of its last chunk
                     body = fh.read(remaining)
                     n = 0
                     for inner_op, inner in self._chunk_records(pos, body, partial=True):
@@ -311,9 +333,23 @@ class _File:
                         pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True
                     )
                 return
+            if opcode in (_OP_DATA_END, _OP_FOOTER):
+                if length != (4 if opcode == _OP_DATA_END else 20):
+                    self._note(pos, f"damaged record at byte {pos}; reading stopped there", True)
+                return
             if opcode in (_OP_ATTACHMENT,):
-                yield pos, opcode, memoryview(b"")
                 fh.seek(length, io.SEEK_CUR)
+                after = fh.read(9)
+                fh.seek(-len(after), io.SEEK_CUR)
+                next_at = pos + 9 + length
+                if len(after) == 9 and (
+                    not _plausible_opcode(after[0])
+                    or struct.unpack_from("<Q", after, 1)[0] > self.size - next_at - 9
+                ):
+                    # the record does not end where the next one starts: its length is damaged
+                    self._note(pos, f"damaged attachment record at byte {pos}; reading stopped there", True)
+                    return
+                yield pos, opcode, memoryview(b"")
             else:
                 data = fh.read(length)
                 if opcode == _OP_CHUNK:
@@ -328,7 +364,15 @@ class _File:
             self._note(
                 self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True
             )
+        elif self.has_summary:
+            # a summary that fails its CRC or does not fit the file: the file is damaged somewhere
+            self._note(
+                self.size,
+                "the summary section is damaged or does not fit the file; read from the start",
+                False,
+            )
         first, last = None, None
+        orphans = 0
         for offset, opcode, body in self._walk():
             try:
                 if opcode == _OP_SCHEMA:
@@ -343,12 +387,16 @@ class _File:
                         self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
                         first = log_time if first is None else min(first, log_time)
                         last = log_time if last is None else max(last, log_time)
+                    else:
+                        orphans += 1
                 elif opcode == _OP_ATTACHMENT:
                     self.attachment_offsets.append(offset)
                 elif opcode == _OP_METADATA:
                     self.metadata_offsets.append(offset)
             except (_BadRecordError, struct.error):
                 self._note(offset, f"damaged record at byte {offset} skipped", False)
+        if orphans:
+            self._note(-3, f"{orphans} messages skipped: their channel record is missing or damaged", False)
         if first is not None and last is not None:
             self.time_range = (first, last)
 
@@ -418,15 +466,26 @@ class _File:
                 t, _, _, c, s, p, d = heapq.heappop(heap)
                 yield t, c, s, p, d
 
-    def read_attachment(self, offset: int) -> Attachment | None:
+    def _record_at(self, offset: int, opcode: int) -> bytes | None:
+        """The body of the record of kind ``opcode`` at ``offset``, or None when none is there whole."""
+        if not self.data_start <= offset < self.size - 9:
+            self._note(
+                offset, f"an index points at byte {offset}, outside the data; that record is skipped", False
+            )
+            return None
         self.fh.seek(offset)
         head = self.fh.read(9)
-        if len(head) < 9 or head[0] != _OP_ATTACHMENT:
+        if len(head) < 9 or head[0] != opcode:
             return None
         length = struct.unpack_from("<Q", head, 1)[0]
         if length > self.size - offset - 9:
             return None
-        body = self.fh.read(length)
+        return self.fh.read(length)
+
+    def read_attachment(self, offset: int) -> Attachment | None:
+        body = self._record_at(offset, _OP_ATTACHMENT)
+        if body is None:
+            return None
         try:
             rec = _parse(McapAttachment, body)
             (crc,) = struct.unpack_from("<I", body, len(body) - 4)
@@ -438,15 +497,11 @@ class _File:
         return Attachment(rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data)
 
     def read_metadata(self, offset: int) -> tuple[str, dict[str, str]] | None:
-        self.fh.seek(offset)
-        head = self.fh.read(9)
-        if len(head) < 9 or head[0] != _OP_METADATA:
-            return None
-        length = struct.unpack_from("<Q", head, 1)[0]
-        if length > self.size - offset - 9:
+        body = self._record_at(offset, _OP_METADATA)
+        if body is None:
             return None
         try:
-            rec = _parse(Metadata, self.fh.read(length))
+            rec = _parse(Metadata, body)
         except _BadRecordError:
             self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
             return None

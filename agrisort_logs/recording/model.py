@@ -7,12 +7,13 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
+from typing import BinaryIO
 
 import zstandard
 
 from agrisort_logs.errors import RecordingError
 
-__all__ = ["Attachment", "Damage", "RawMessage", "Recording", "TopicInfo", "normalise_type"]
+__all__ = ["Attachment", "Damage", "RawMessage", "Recording", "TopicInfo", "normalise_type", "open_checked"]
 
 
 def normalise_type(name: str) -> str:
@@ -25,6 +26,26 @@ def normalise_type(name: str) -> str:
     if len(parts) == 2 and all(parts):
         return f"{parts[0]}/msg/{parts[1]}"
     return name
+
+
+def open_checked(path: Path, magic: bytes, what: str) -> tuple[BinaryIO, int]:
+    """Open a file for reading and check that it starts with ``magic``.
+
+    Returns:
+        The file, positioned after the magic, and its size in bytes.
+
+    Raises:
+        RecordingError: The file cannot be opened, or is not a ``what``.
+    """
+    try:
+        fh: BinaryIO = path.open("rb")
+        size = path.stat().st_size
+    except OSError as err:
+        raise RecordingError(f"{path}: cannot open ({err.strerror}); check the path and permissions") from err
+    if fh.read(len(magic)) != magic:
+        fh.close()
+        raise RecordingError(f"{path}: not {what}; give an .mcap file, a ROS 2 bag folder or a .bag")
+    return fh, size
 
 
 @dataclass(frozen=True)

@@ -13,12 +13,17 @@ import heapq
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
 
 import lz4.frame
 
-from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.model import Damage, RawMessage, Recording, TopicInfo, normalise_type
+from agrisort_logs.recording.model import (
+    Damage,
+    RawMessage,
+    Recording,
+    TopicInfo,
+    normalise_type,
+    open_checked,
+)
 
 __all__ = ["Ros1ScanRecording"]
 
@@ -95,18 +100,7 @@ class Ros1ScanRecording(Recording):
         self.path = path
         self.kind = "ros1"
         self.ros_version = 1
-        try:
-            self._fh: BinaryIO = path.open("rb")
-            self._size = path.stat().st_size
-        except OSError as err:
-            raise RecordingError(
-                f"{path}: cannot open ({err.strerror}); check the path and permissions"
-            ) from err
-        if self._fh.read(len(_MAGIC)) != _MAGIC:
-            self._fh.close()
-            raise RecordingError(
-                f"{path}: not a ROS 1 bag (format 2.0); give an .mcap file, a bag folder or a .bag"
-            )
+        self._fh, self._size = open_checked(path, _MAGIC, "a ROS 1 bag (format 2.0)")
         self._reason = reason
         self._topics: dict[int, TopicInfo] = {}
         self._counts: dict[int, int] = {}
