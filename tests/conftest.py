@@ -6,12 +6,12 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from agrisort_logs.demo import DemoSpec, render_demo
+
 # CI runs the property tests on a fixed set of examples (derandomized), so that a submission's CI is
 # reproducible; a local run draws new examples each time and so keeps looking for new failures.
 settings.register_profile("ci", derandomize=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
-
-from agrisort_logs.demo import DemoSpec, render_demo
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
