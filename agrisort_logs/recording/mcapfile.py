@@ -35,6 +35,7 @@ from agrisort_logs.recording.model import (
     RawMessage,
     Recording,
     TopicInfo,
+    in_time_order,
     normalise_type,
     open_checked,
 )
@@ -46,7 +47,6 @@ _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 
 _OP_CHUNK_INDEX, _OP_ATTACHMENT, _OP_STATISTICS, _OP_METADATA, _OP_DATA_END = 0x08, 0x09, 0x0B, 0x0C, 0x0F
 _OP_ATTACHMENT_INDEX, _OP_METADATA_INDEX = 0x0A, 0x0D
 _FOOTER_LEN = 1 + 8 + 20
-_REORDER_WINDOW = 512  # messages held to put an unindexed file's messages in log-time order
 _MAX_CHUNK = 1 << 32
 
 
@@ -403,10 +403,14 @@ class _File:
     def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         """(log_time, channel_id, sequence, publish_time, data) in log-time order."""
         if self.indexed:
-            yield from self._indexed_messages(channel_ids)
-            return
-        heap: list[tuple[int, int, int, int, int, bytes]] = []
-        n = 0
+            return self._indexed_messages(channel_ids)
+        return (
+            (m.log_time, m.topic_id, m.sequence, m.publish_time, m.data)
+            for m in in_time_order(self._file_order(channel_ids))
+        )
+
+    def _file_order(self, channel_ids: set[int] | None) -> Iterator[RawMessage]:
+        """The messages as the file holds them (topic_id is the channel id here)."""
         for offset, opcode, body in self._walk():
             if opcode != _OP_MESSAGE:
                 continue
@@ -417,14 +421,7 @@ class _File:
                 continue
             if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
                 continue
-            heapq.heappush(heap, (log_time, n, channel_id, seq, pub, data))
-            n += 1
-            if len(heap) > _REORDER_WINDOW:
-                t, _, c, s, p, d = heapq.heappop(heap)
-                yield t, c, s, p, d
-        while heap:
-            t, _, c, s, p, d = heapq.heappop(heap)
-            yield t, c, s, p, d
+            yield RawMessage(channel_id, log_time, pub, seq, data)
 
     def _indexed_messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         pending = sorted(self.chunk_indexes, key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))

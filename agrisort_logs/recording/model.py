@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import heapq
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -13,7 +14,19 @@ import zstandard
 
 from agrisort_logs.errors import RecordingError
 
-__all__ = ["Attachment", "Damage", "RawMessage", "Recording", "TopicInfo", "normalise_type", "open_checked"]
+__all__ = [
+    "Attachment",
+    "Damage",
+    "RawMessage",
+    "Recording",
+    "TopicInfo",
+    "in_time_order",
+    "normalise_type",
+    "open_checked",
+]
+
+REORDER_WINDOW = 512
+"""Messages held to put a file read in file order into log-time order."""
 
 
 def normalise_type(name: str) -> str:
@@ -26,6 +39,21 @@ def normalise_type(name: str) -> str:
     if len(parts) == 2 and all(parts):
         return f"{parts[0]}/msg/{parts[1]}"
     return name
+
+
+def in_time_order(messages: Iterable[RawMessage], window: int = REORDER_WINDOW) -> Iterator[RawMessage]:
+    """Messages of a file read in file order, put in log-time order through a window of ``window``.
+
+    Recorders write messages nearly in log-time order, so a small window sorts them with bounded memory;
+    ties keep their file order.
+    """
+    heap: list[tuple[int, int, RawMessage]] = []
+    for n, msg in enumerate(messages):
+        heapq.heappush(heap, (msg.log_time, n, msg))
+        if len(heap) > window:
+            yield heapq.heappop(heap)[2]
+    while heap:
+        yield heapq.heappop(heap)[2]
 
 
 def open_checked(path: Path, magic: bytes, what: str) -> tuple[BinaryIO, int]:

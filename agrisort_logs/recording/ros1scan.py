@@ -9,7 +9,6 @@ as far as it goes, and notes where the file ends. The first pass only collects c
 from __future__ import annotations
 
 import bz2
-import heapq
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +20,7 @@ from agrisort_logs.recording.model import (
     RawMessage,
     Recording,
     TopicInfo,
+    in_time_order,
     normalise_type,
     open_checked,
 )
@@ -29,7 +29,6 @@ __all__ = ["Ros1ScanRecording"]
 
 _MAGIC = b"#ROSBAG V2.0\n"
 _OP_MSG, _OP_BAG_HEADER, _OP_CHUNK, _OP_CONNECTION = 0x02, 0x03, 0x05, 0x07
-_REORDER_WINDOW = 512
 _MAX_RECORD = 1 << 31
 
 
@@ -244,8 +243,9 @@ class Ros1ScanRecording(Recording):
 
     def messages(self, topic_ids: set[int] | None = None) -> Iterator[RawMessage]:
         """Messages in time order (through a small reordering window), in one pass over the file."""
-        heap: list[tuple[int, int, int, bytes]] = []
-        n = 0
+        return in_time_order(self._file_order(topic_ids))
+
+    def _file_order(self, topic_ids: set[int] | None) -> Iterator[RawMessage]:
         for offset, header, data in self._walk():
             try:
                 if header["op"][0] != _OP_MSG:
@@ -257,14 +257,7 @@ class Ros1ScanRecording(Recording):
                 continue
             if cid not in self._topics or (topic_ids is not None and cid not in topic_ids):
                 continue
-            heapq.heappush(heap, (t, n, cid, bytes(data)))
-            n += 1
-            if len(heap) > _REORDER_WINDOW:
-                t0, _, c, d = heapq.heappop(heap)
-                yield RawMessage(c, t0, t0, 0, d)
-        while heap:
-            t0, _, c, d = heapq.heappop(heap)
-            yield RawMessage(c, t0, t0, 0, d)
+            yield RawMessage(cid, t, t, 0, bytes(data))
 
     def close(self) -> None:
         """Close the file."""
