@@ -10,7 +10,7 @@ from typing import Any
 from agrisort_logs.decoding import MessageDecoder
 from agrisort_logs.images import compressed_size
 from agrisort_logs.recording import open_recording
-from agrisort_logs.topics import find_cameras, first_messages
+from agrisort_logs.topics import find_cameras
 
 __all__ = ["InspectReport", "TopicReport", "inspect_recording"]
 
@@ -79,7 +79,6 @@ def inspect_recording(path: str | Path) -> InspectReport:
     with open_recording(path) as rec:
         decoder = MessageDecoder(rec.ros_version)
         cams = find_cameras(rec, decoder)
-        first = first_messages(rec, {info.id for info, _ in cams.values()}, decoder)
         tr = rec.time_range
         report = InspectReport(
             path=str(rec.path),
@@ -91,11 +90,11 @@ def inspect_recording(path: str | Path) -> InspectReport:
         )
         for info in sorted(rec.topics.values(), key=lambda t: t.topic):
             item = TopicReport(info.topic, info.msgtype, info.encoding, info.count)
-            if info.topic in cams and cams[info.topic][0].id == info.id:
-                kind = cams[info.topic][1]
-                item.role = f"image ({kind or 'unknown'})"
-                report.image_topics[info.topic] = kind or "unknown"
-                img = first.get(info.id)
+            cam = cams.get(info.topic)
+            if cam is not None and cam.info.id == info.id:
+                item.role = f"image ({cam.kind or 'unknown'})"
+                report.image_topics[info.topic] = cam.kind or "unknown"
+                img = cam.first
                 if img is not None:
                     size: Any = (img.width, img.height) if not img.compressed else compressed_size(img.data)
                     item.image = img.encoding + (f" {size[0]}x{size[1]}" if size else "")

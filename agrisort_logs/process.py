@@ -199,6 +199,16 @@ class _Camera:
         self.pending.append(frame)
         self.pending_bytes += len(img.data)
 
+    def skip(self, path: Path, index: int, log_time: int, reason: str, stamp_ns: int | None = None) -> None:
+        """Count a frame that cannot be used, name it in the summary and warn."""
+        self.summary.frames_skipped += 1
+        entry: dict[str, Any] = {"frame_index": index}
+        if stamp_ns is not None:
+            entry["stamp_ns"] = stamp_ns
+        entry.update(log_time=log_time, reason=reason)
+        self.summary.skipped.append(entry)
+        log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
+
     def on_detections(
         self, stamp_ns: int, boxes: NDArray[np.float64], scores: NDArray[np.float64], cls: list[str]
     ) -> None:
@@ -353,18 +363,12 @@ class _Run:
             tm["decode"] += spent
             tm["decode_wait"] += time.perf_counter() - t0
             if decoded is None:
-                cam.summary.frames_skipped += 1
-                cam.summary.skipped.append(
-                    {
-                        "frame_index": frame.index,
-                        "stamp_ns": frame.stamp_ns,
-                        "log_time": frame.log_time,
-                        "reason": why,
-                    }
-                )
-                log.warning("%s: %s frame %d skipped: %s", rec.path, cam.info.topic, frame.index, why)
+                cam.skip(rec.path, frame.index, frame.log_time, why, frame.stamp_ns)
                 return
             self._track(cam, frame, decoded, writer, tracks_tab, dets_tab)
+
+        def bad_detections(info: TopicInfo, err: Exception) -> None:
+            log.warning("%s: a detections message on %s skipped: %s", rec.path, info.topic, err)
 
         def submit(cam: _Camera, frames: list[_Frame]) -> None:
             for f in frames:
@@ -392,18 +396,9 @@ class _Run:
                         obj = None
                         if cam is not None:
                             cam.summary.frames_read += 1
-                            cam.summary.frames_skipped += 1
-                            cam.summary.skipped.append(
-                                {
-                                    "frame_index": cam.summary.frames_read - 1,
-                                    "log_time": msg.log_time,
-                                    "reason": str(err),
-                                }
-                            )
+                            cam.skip(rec.path, cam.summary.frames_read - 1, msg.log_time, str(err))
                         else:
-                            log.warning(
-                                "%s: a detections message on %s skipped: %s", rec.path, info.topic, err
-                            )
+                            bad_detections(info, err)
                     tm["deserialise"] += time.perf_counter() - t0
                     if obj is not None and cam is not None:
                         cam.on_image(msg, img)
@@ -412,9 +407,7 @@ class _Run:
                         try:
                             d = decode_detections(obj)
                         except MessageError as err:
-                            log.warning(
-                                "%s: a detections message on %s skipped: %s", rec.path, info.topic, err
-                            )
+                            bad_detections(info, err)
                         else:
                             for c in det_cams:
                                 c.on_detections(d.stamp_ns or msg.log_time, d.boxes, d.scores, d.class_ids)

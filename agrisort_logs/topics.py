@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from agrisort_logs.decoding import MessageDecoder
@@ -9,7 +10,7 @@ from agrisort_logs.errors import EncodingError, FrameError, MessageError, TopicE
 from agrisort_logs.images import DEPTH, IMAGE_TYPES, ImageMessage, image_kind, image_message
 from agrisort_logs.recording import Recording, TopicInfo
 
-__all__ = ["detection_topics", "find_cameras", "first_messages", "pick_cameras"]
+__all__ = ["Camera", "detection_topics", "find_cameras", "first_messages", "pick_cameras"]
 
 
 def first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> dict[int, ImageMessage | None]:
@@ -32,21 +33,33 @@ def first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> di
     return out
 
 
-def find_cameras(rec: Recording, decoder: MessageDecoder) -> dict[str, tuple[TopicInfo, str | None]]:
-    """Image topics of a recording with their kind (``color``, ``grey``, ``depth`` or None when unknown).
+@dataclass(frozen=True)
+class Camera:
+    """An image topic of a recording.
 
-    The kind comes from the first message's encoding or format.
+    Attributes:
+        info: The topic.
+        kind: ``color``, ``grey``, ``depth``, or None when the encoding is unknown.
+        first: Its first message read as an image, or None when it cannot be read.
     """
+
+    info: TopicInfo
+    kind: str | None
+    first: ImageMessage | None
+
+
+def find_cameras(rec: Recording, decoder: MessageDecoder) -> dict[str, Camera]:
+    """Image topics of a recording by name, with their kind from the first message's encoding or format."""
     ids = {t.id for t in rec.topics.values() if t.msgtype in IMAGE_TYPES and (t.count is None or t.count > 0)}
     first = first_messages(rec, ids, decoder)
-    out: dict[str, tuple[TopicInfo, str | None]] = {}
+    out: dict[str, Camera] = {}
     for tid in sorted(ids):
         info = rec.topics[tid]
         img = first.get(tid)
         kind = None if img is None else image_kind(img.encoding, img.compressed)
         if kind is None and "depth" in info.topic.lower():
             kind = DEPTH
-        out.setdefault(info.topic, (info, kind))
+        out.setdefault(info.topic, Camera(info, kind, img))
     return out
 
 
@@ -58,7 +71,7 @@ def pick_cameras(rec: Recording, decoder: MessageDecoder, wanted: list[str]) -> 
         EncodingError: A wanted topic is a depth stream or has an encoding this tool cannot decode.
     """
     cams = find_cameras(rec, decoder)
-    listing = ", ".join(f"{t} ({k or 'unknown'})" for t, (_, k) in cams.items()) or "none"
+    listing = ", ".join(f"{t} ({c.kind or 'unknown'})" for t, c in cams.items()) or "none"
     if wanted:
         chosen = []
         for topic in wanted:
@@ -66,19 +79,19 @@ def pick_cameras(rec: Recording, decoder: MessageDecoder, wanted: list[str]) -> 
                 names = {t.topic for t in rec.topics.values()}
                 what = "is not an image topic" if topic in names else "is not in the recording"
                 raise TopicError(f"{rec.path}: topic {topic} {what}; image topics: {listing}")
-            info, kind = cams[topic]
-            if kind == DEPTH:
+            cam = cams[topic]
+            if cam.kind == DEPTH:
                 raise EncodingError(f"{rec.path}: {topic} is a depth image topic; pick a colour image topic")
-            if kind is None:
-                first = first_messages(rec, {info.id}, decoder).get(info.id)
+            if cam.kind is None:
+                first = cam.first
                 what = f"encoding {first.encoding!r}" if first is not None else "first message cannot be read"
                 raise EncodingError(
                     f"{rec.path}: {topic}: image {what} is not supported; "
                     "use rgb8, bgr8, rgba8, bgra8, mono8, mono16, Bayer, YUV 4:2:2, jpeg or png"
                 )
-            chosen.append(info)
+            chosen.append(cam.info)
         return chosen
-    colour = [info for info, kind in cams.values() if kind == "color"]
+    colour = [c.info for c in cams.values() if c.kind == "color"]
     if len(colour) == 1:
         return colour
     if not colour:
