@@ -3,23 +3,29 @@
 from __future__ import annotations
 
 import configparser
-import os
-import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from agrisort_logs.errors import DetectionFileError, OutputError, SequenceError
+from agrisort_logs.errors import DetectionFileError, SequenceError
+from agrisort_logs.files import write_atomic
 
 __all__ = [
+    "MOT_COLUMNS",
     "FrameDetections",
+    "MotDialect",
+    "MotFormatError",
+    "MotRows",
     "ResultRow",
     "SequenceInfo",
     "find_sequences",
     "frame_paths",
+    "parse_mot_rows",
     "read_detections",
     "read_results",
     "read_sequence_info",
@@ -129,6 +135,143 @@ def frame_paths(info: SequenceInfo) -> list[Path]:
     return [folder / f"{k:06d}{info.im_ext}" for k in range(1, info.length + 1)]
 
 
+MOT_COLUMNS = 7
+"""Leading columns every MOT row has and :func:`parse_mot_rows` reads: frame, id, x, y, w, h, conf/score."""
+
+MotDialect = Literal["comma", "comma-or-space"]
+"""How a MOT text file separates its fields (see :func:`parse_mot_rows`)."""
+
+_DELIMITER = ","
+_SEPARATOR_RUN = re.compile(r"[,\s]+")
+
+
+class MotFormatError(ValueError):
+    """A row of a MOT text file has too few columns or a non-numeric value in its first seven.
+
+    Callers of :func:`parse_mot_rows` turn it into their own error class; ``str(err)`` is numpy's
+    description of the problem (``"could not convert string 'x' to float64 at row 0, column 3."``).
+
+    Attributes:
+        line: 1-based line number of the bad row in the file.
+        columns: How many fields the bad row has when it has too few, else None (a value is not a number).
+        before: The rows of the file before the bad one, all well formed.
+    """
+
+    def __init__(self, message: str, *, line: int, columns: int | None, before: MotRows) -> None:
+        super().__init__(message)
+        self.line = line
+        self.columns = columns
+        self.before = before
+
+
+@dataclass(frozen=True)
+class MotRows:
+    """The rows of a MOT text file, as read by :func:`parse_mot_rows`.
+
+    Attributes:
+        values: (N, 7) float64: frame, id, x, y, w, h, conf/score of each row, in file order.
+        line_numbers: (N,) int64: the 1-based line of each row in the file (blank lines have no row).
+        texts: Each row's text with its fields separated by single commas: a comment removed
+            (``"comma"``), or surrounding whitespace, trailing commas and the original separators
+            replaced (``"comma-or-space"``).
+    """
+
+    values: NDArray[np.float64]
+    line_numbers: NDArray[np.int64]
+    texts: list[str]
+
+    def fields(self, row: int) -> list[str]:
+        """Return the fields of row ``row`` (0-based) as written in the file, all columns.
+
+        Args:
+            row: Index into :attr:`values`.
+
+        Returns:
+            The row's fields, unconverted (``["1", "-1", "10.5", ...]``).
+        """
+        return self.texts[row].split(_DELIMITER)
+
+
+def _tokenise(text: str, dialect: MotDialect) -> tuple[list[str], NDArray[np.int64]]:
+    """Reduce each data line of ``text`` to comma-separated fields; return them and their line numbers."""
+    if dialect == "comma":
+        # np.loadtxt's rules: "#" starts a comment, a line empty after that is skipped (\r\n and \r
+        # were turned into \n when reading).
+        lines = text.split("\n")
+        if "#" in text:
+            lines = [line.partition("#")[0] for line in lines]
+    else:
+        # Any run of commas and whitespace separates fields; surrounding whitespace and trailing commas go.
+        lines = [_SEPARATOR_RUN.sub(_DELIMITER, line.strip().rstrip(",")) for line in text.splitlines()]
+    texts = [line for line in lines if line]
+    if len(texts) == len(lines) or (len(texts) == len(lines) - 1 and not lines[-1]):
+        return texts, np.arange(1, len(texts) + 1, dtype=np.int64)
+    return texts, np.array([k for k, line in enumerate(lines, start=1) if line], dtype=np.int64)
+
+
+def _to_numbers(texts: list[str]) -> NDArray[np.float64]:
+    """Convert the first seven fields of comma-separated rows (numpy's C parser: one pass, no Python loop)."""
+    if not texts:
+        return np.zeros((0, MOT_COLUMNS))
+    return np.loadtxt(
+        texts, delimiter=_DELIMITER, comments=None, ndmin=2, dtype=np.float64, usecols=range(MOT_COLUMNS)
+    )
+
+
+def parse_mot_rows(path: Path, dialect: MotDialect = "comma") -> MotRows:
+    """Read a MOT text file (det.txt, gt.txt, tracker results): the one parser of MOT rows.
+
+    Every row needs at least seven fields, the first seven numbers (``frame,id,x,y,w,h,conf``); later
+    fields are kept unconverted. Blank lines are skipped. What the numbers mean (whole frames, ids >= 0,
+    ...) is the caller's to check.
+
+    Args:
+        path: The file (UTF-8 text).
+        dialect: ``"comma"``: fields separated by single commas (an empty field is an error), ``#``
+            starts a comment, whitespace around a number is allowed; the MOTChallenge format that
+            det.txt and tracker results use. ``"comma-or-space"``: any run of commas and whitespace
+            separates fields, trailing commas are ignored and there are no comments; ground truth as
+            py-motmetrics and other tools write it.
+
+    Returns:
+        The rows, in file order.
+
+    Raises:
+        MotFormatError: A row has fewer than seven fields or a non-numeric value in its first seven
+            (the first such row in the file).
+        OSError: The file cannot be read.
+        UnicodeDecodeError: The file is not UTF-8.
+    """
+    texts, numbers = _tokenise(path.read_text(encoding="utf-8"), dialect)
+    try:
+        values = _to_numbers(texts)
+    except ValueError as err:
+        raise _locate(err, texts, numbers) from err
+    return MotRows(values, numbers, texts)
+
+
+def _locate(err: ValueError, texts: list[str], numbers: NDArray[np.int64]) -> MotFormatError:
+    """Find the first row that numpy rejected (by bisection; rows convert independently)."""
+    good, bad = 0, len(texts)  # texts[:good] converts, texts[:bad] does not
+    before = np.zeros((0, MOT_COLUMNS))
+    while bad - good > 1:
+        mid = (good + bad) // 2
+        try:
+            values = _to_numbers(texts[:mid])
+        except ValueError:
+            bad = mid
+        else:
+            good, before = mid, values
+    row = good
+    fields = texts[row].count(_DELIMITER) + 1
+    return MotFormatError(
+        str(err),
+        line=int(numbers[row]),
+        columns=fields if fields < MOT_COLUMNS else None,
+        before=MotRows(before, numbers[:row], texts[:row]),
+    )
+
+
 def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDetections]:
     """Read a MOT det.txt (frame, id, x, y, w, h, score, ...), keyed by 1-based frame.
 
@@ -136,13 +279,16 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
         path: The file.
         length: When given, frames beyond it are an error.
 
+    Returns:
+        Frame -> its detections, boxes as [x1, y1, x2, y2]; frames without detections are absent.
+
     Raises:
         DetectionFileError: The file is missing or a line is malformed.
     """
     if not path.is_file():
         raise DetectionFileError(f"{path}: detection file not found")
     try:
-        raw = np.loadtxt(path, delimiter=",", ndmin=2, dtype=np.float64, usecols=range(7))
+        raw = parse_mot_rows(path).values
     except (ValueError, IndexError) as err:
         raise DetectionFileError(
             f"{path}: malformed ({err}); expected lines frame,id,x,y,w,h,score[,...]"
@@ -168,23 +314,21 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
 
 
 def read_results(path: Path) -> NDArray[np.float64]:
-    """Read a MOT results file as an (N, 7) array: frame, id, x, y, w, h, score."""
+    """Read a MOT results file as an (N, 7) array: frame, id, x, y, w, h, score.
+
+    Args:
+        path: The file.
+
+    Returns:
+        One row per line, in file order.
+
+    Raises:
+        SequenceError: The file cannot be read or a line is malformed.
+    """
     try:
-        return np.loadtxt(path, delimiter=",", ndmin=2, dtype=np.float64, usecols=range(7)).reshape(-1, 7)
+        return parse_mot_rows(path).values
     except (OSError, ValueError) as err:
         raise SequenceError(f"{path}: cannot read MOT results ({err})") from err
-
-
-def _atomic_write(path: Path, lines: Iterator[str]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.writelines(lines)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_results(path: Path, rows: Sequence[ResultRow]) -> None:
@@ -196,13 +340,9 @@ def write_results(path: Path, rows: Sequence[ResultRow]) -> None:
         OutputError: The file cannot be written.
     """
     ordered = sorted(rows, key=lambda r: (r[0], r[1]))
-    try:
-        _atomic_write(
-            path,
-            (
-                f"{f},{i},{x:.2f},{y:.2f},{w:.2f},{h:.2f},{s:.4f},-1,-1,-1\n"
-                for f, i, x, y, w, h, s in ordered
-            ),
-        )
-    except OSError as err:
-        raise OutputError(f"{path}: cannot write results ({err}); check the --out folder") from err
+    write_atomic(
+        path,
+        (f"{f},{i},{x:.2f},{y:.2f},{w:.2f},{h:.2f},{s:.4f},-1,-1,-1\n" for f, i, x, y, w, h, s in ordered),
+        what="results",
+        hint="check the --out folder",
+    )

@@ -75,7 +75,7 @@ def _child(kind: str, inp: Path, out: Path) -> dict[str, Any]:
     result: dict[str, Any] = {"kind": kind}
     m: Any  # a deserialised message
     if kind == "process":
-        from agrisort_logs.process import ProcessOptions, process_recording
+        from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 
         result["rss_after_imports_mb"] = _rss_now_mb()
         result["import_s"] = time.perf_counter() - t_imp

@@ -38,7 +38,7 @@ from agrisort_logs.mot import (  # noqa: E402
     read_sequence_info,
     write_results,
 )
-from agrisort_logs.pipeline import tracks_to_rows  # noqa: E402
+from agrisort_logs.pipeline.sequence import tracks_to_rows  # noqa: E402
 from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
 
 DEFAULT_CACHE = (

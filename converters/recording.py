@@ -11,18 +11,15 @@ from __future__ import annotations
 
 import heapq
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, Protocol
+from typing import Any
 
 import cv2
 import numpy as np
 from mcap.exceptions import McapError
 from numpy.typing import NDArray
-from rosbags.interfaces import Connection
 from rosbags.rosbag1 import WriterError as Rosbag1WriterError
 from rosbags.rosbag2 import WriterError as Rosbag2WriterError
 from rosbags.serde import SerdeError
@@ -31,7 +28,8 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
-from agrisort_logs.rosmsgs import DETECTIONS_TYPE, encode_detections, make_typestore, message_definition
+from agrisort_logs.rosmsgs import DETECTIONS_TYPE, encode_detections, make_typestore
+from agrisort_logs.write import BagWriter, McapWriter, RecordingWriter, Rosbag2Writer
 from converters.errors import ConversionError
 
 __all__ = [
@@ -63,7 +61,6 @@ ROW_PADDING = 64
 JPEG_QUALITY = 95
 """Quality of JPEGs this module encodes (frames given as arrays, or non-JPEG files)."""
 
-_ROSBAG2_VERSION: Final = 8  # the oldest rosbags writes; v9 stores QoS as a YAML list, Humble wants a string
 _COMPRESSIONS = {
     "mcap": ("zstd", "lz4"),
     "ros2-mcap": ("zstd",),
@@ -166,116 +163,15 @@ class _Frame:
 _SUFFIXES = {".jpg": (".jpg", ".jpeg"), ".png": (".png",)}
 
 
-class _Sink(Protocol):
-    def add(self, topic: str, typename: str) -> int: ...
-
-    def write(self, channel: int, log_ns: int, data: bytes) -> None: ...
-
-    def close(self) -> None: ...
-
-    def abort(self) -> None: ...
-
-
-class _McapSink:
-    """A bare ROS 2 MCAP file written with mcap's own writer."""
-
-    def __init__(self, path: Path, store: Typestore, chunk_size: int | None, compression: str | None) -> None:
-        from mcap.writer import CompressionType, Writer
-
-        kinds = {None: CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
-        self._store = store
-        self._fh = path.open("xb")
-        self._writer = Writer(self._fh, chunk_size=chunk_size or 1024 * 1024, compression=kinds[compression])
-        self._writer.start(profile="ros2", library="agrisort-logs")
-        self._schemas: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
-
-    def add(self, topic: str, typename: str) -> int:
-        if typename not in self._schemas:
-            text, _ = message_definition(self._store, typename, 2)
-            self._schemas[typename] = self._writer.register_schema(
-                name=typename, encoding="ros2msg", data=text.encode()
-            )
-        cid: int = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[typename]
-        )
-        self._seq[cid] = 0
-        return cid
-
-    def write(self, channel: int, log_ns: int, data: bytes) -> None:
-        self._writer.add_message(
-            channel_id=channel, log_time=log_ns, data=data, publish_time=log_ns, sequence=self._seq[channel]
-        )
-        self._seq[channel] += 1
-
-    def close(self) -> None:
-        self._writer.finish()  # type: ignore[no-untyped-call]
-        self._fh.close()
-
-    def abort(self) -> None:
-        self._fh.close()
-
-
-class _Rosbag2Sink:
-    """A ROS 2 bag folder written with rosbags (mcap or sqlite3 storage)."""
-
-    def __init__(self, path: Path, store: Typestore, storage: str, compression: str | None) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-
-        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        self._store = store
-        self._writer = Writer(path, version=_ROSBAG2_VERSION, storage_plugin=plugin)
-        if compression == "zstd":
-            mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.MESSAGE
-            self._writer.set_compression(mode, CompressionFormat.ZSTD)
-        self._writer.open()
-        self._conns: list[Connection] = []
-
-    def add(self, topic: str, typename: str) -> int:
-        conn = self._writer.add_connection(topic, typename, typestore=self._store)
-        self._conns.append(conn)
-        return len(self._conns) - 1
-
-    def write(self, channel: int, log_ns: int, data: bytes) -> None:
-        self._writer.write(self._conns[channel], log_ns, data)
-
-    def close(self) -> None:
-        self._writer.close()
-
-    def abort(self) -> None:
-        self._writer.abort()
-
-
-class _Rosbag1Sink:
-    """A ROS 1 bag written with rosbags."""
-
-    def __init__(self, path: Path, store: Typestore, chunk_size: int | None, compression: str | None) -> None:
-        from rosbags.rosbag1 import Writer
-
-        self._store = store
-        self._writer = Writer(path)
-        if chunk_size is not None:
-            self._writer.chunk_threshold = chunk_size
-        if compression is not None:
-            fmt = {"bz2": Writer.CompressionFormat.BZ2, "lz4": Writer.CompressionFormat.LZ4}[compression]
-            self._writer.set_compression(fmt)
-        self._writer.open()
-        self._conns: list[Connection] = []
-
-    def add(self, topic: str, typename: str) -> int:
-        text, md5 = message_definition(self._store, typename, 1)
-        self._conns.append(self._writer.add_connection(topic, typename, msgdef=text, md5sum=md5))
-        return len(self._conns) - 1
-
-    def write(self, channel: int, log_ns: int, data: bytes) -> None:
-        self._writer.write(self._conns[channel], log_ns, data)
-
-    def close(self) -> None:
-        self._writer.close()
-
-    def abort(self) -> None:
-        self._writer.abort()
+def _open_writer(
+    target: Path, fmt: str, store: Typestore, chunk_size: int | None, compression: str | None
+) -> RecordingWriter:
+    """The writer of one format (the same writers as ``process``'s annotated output)."""
+    if fmt == "mcap":
+        return McapWriter(target, profile="ros2", compression=compression or "", chunk_size=chunk_size or 1 << 20)
+    if fmt == "ros1":
+        return BagWriter(target, compression=compression or "", chunk_threshold=chunk_size, callerid=None)
+    return Rosbag2Writer(target, storage="mcap" if fmt == "ros2-mcap" else "sqlite3", compression=compression or "")
 
 
 def _validate(
@@ -318,13 +214,6 @@ def _size(path: Path) -> int:
     if path.is_dir():
         return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
     return path.stat().st_size
-
-
-def _install(tmp: Path, out: Path, trash: Path) -> None:
-    """Move the finished recording ``tmp`` to ``out``, replacing an old one (moved into ``trash``)."""
-    if out.is_dir():
-        os.replace(out, trash)
-    os.replace(tmp, out)
 
 
 class _Messages:
@@ -444,66 +333,51 @@ def _write(
     messages = _Messages(store, ros_version, image, frame_id)
     dropped = set(drop_frames)
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmpdir = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    except OSError as err:
-        raise ConversionError(f"{out}: cannot create the output ({err})") from err
-    target = tmpdir / out.name
+        sink = _open_writer(out, fmt, store, chunk_size, compression)
+    except _WRITE_ERRORS as err:
+        raise ConversionError(f"{out}: cannot start writing the recording ({err})") from err
     written = 0
     try:
-        sink: _Sink
-        try:
-            if fmt == "mcap":
-                sink = _McapSink(target, store, chunk_size, compression)
-            elif fmt == "ros1":
-                sink = _Rosbag1Sink(target, store, chunk_size, compression)
-            else:
-                sink = _Rosbag2Sink(target, store, fmt.removeprefix("ros2-"), compression)
-        except _WRITE_ERRORS as err:
-            raise ConversionError(f"{out}: cannot start writing the recording ({err})") from err
-        try:
-            image_ch = sink.add(topic, messages.image_type)
-            det_ch = sink.add(detections_topic, DETECTIONS_TYPE) if detections_topic else -1
-            pending: list[tuple[int, int, bytes]] = []  # detections not yet due: (log time, order, data)
-            last = -1
-            for frame in frames:
-                k = frame.index
-                if k <= last:
-                    raise ConversionError(f"{out}: frame indices must increase, got {k} after {last}")
-                last = k
-                if max_frames is not None and k >= max_frames:
-                    break
-                if k in dropped:
-                    continue
-                stamp = start_ns + round(k * 1e9 / fps)
-                data = messages.image_message(frame, stamp)
-                while pending and pending[0][0] <= stamp:
-                    t, _, det = heapq.heappop(pending)
-                    sink.write(det_ch, t, det)
-                sink.write(image_ch, stamp, data)
-                written += 1
-                if detections_topic:
-                    det = messages.detections_message(frame, stamp)
-                    heapq.heappush(pending, (stamp + detections_latency_ns, k, det))
-            while pending:
+        image_ch = sink.add_output_topic(topic, messages.image_type, store)
+        det_ch = sink.add_output_topic(detections_topic, DETECTIONS_TYPE, store) if detections_topic else -1
+        sequence: dict[int, int] = {image_ch: 0, det_ch: 0}
+
+        def write(channel: int, log_ns: int, data: bytes) -> None:
+            sink.write(channel, log_ns, data, sequence=sequence[channel])
+            sequence[channel] += 1
+
+        pending: list[tuple[int, int, bytes]] = []  # detections not yet due: (log time, order, data)
+        last = -1
+        for frame in frames:
+            k = frame.index
+            if k <= last:
+                raise ConversionError(f"{out}: frame indices must increase, got {k} after {last}")
+            last = k
+            if max_frames is not None and k >= max_frames:
+                break
+            if k in dropped:
+                continue
+            stamp = start_ns + round(k * 1e9 / fps)
+            data = messages.image_message(frame, stamp)
+            while pending and pending[0][0] <= stamp:
                 t, _, det = heapq.heappop(pending)
-                sink.write(det_ch, t, det)
-            sink.close()
-        except BaseException as err:
-            sink.abort()
-            if isinstance(err, _WRITE_ERRORS):
-                raise ConversionError(
-                    f"{out}: cannot write the recording ({type(err).__name__}: {err})"
-                ) from err
-            raise
+                write(det_ch, t, det)
+            write(image_ch, stamp, data)
+            written += 1
+            if detections_topic:
+                det = messages.detections_message(frame, stamp)
+                heapq.heappush(pending, (stamp + detections_latency_ns, k, det))
+        while pending:
+            t, _, det = heapq.heappop(pending)
+            write(det_ch, t, det)
         if written == 0:
             raise ConversionError(f"{out}: no frames to write (all dropped, or max_frames is 0)")
-        try:
-            _install(target, out, tmpdir / ".old")
-        except OSError as err:
-            raise ConversionError(f"{out}: cannot move the finished recording into place ({err})") from err
-    finally:
-        shutil.rmtree(tmpdir, ignore_errors=True)
+        sink.commit()  # the recording appears whole under its name (an old one there is replaced)
+    except BaseException as err:
+        sink.abort()
+        if isinstance(err, _WRITE_ERRORS) and not isinstance(err, ConversionError):
+            raise ConversionError(f"{out}: cannot write the recording ({type(err).__name__}: {err})") from err
+        raise
     width, height = (messages.width, messages.height) if messages.width else size_hint
     return RecordingInfo(
         path=out,

@@ -5,8 +5,9 @@ frame, and returns the tracks.
 """
 
 from tracker.agrisort import AgriSORT
-from tracker.association import Assignment, assign, iou_matrix, xywh_to_xyxy, xyxy_to_cxcywh
-from tracker.base import BackfilledBox, Tracker, Tracks
+from tracker.association import Assignment, assign, iou_matrix
+from tracker.base import BackfilledBox, MotionSource, Tracker, Tracks
+from tracker.boxes import cxcywh_to_xyxy, xywh_to_xyxy, xyxy_to_cxcywh, xyxy_to_xywh
 from tracker.cmc import (
     CMC_METHODS,
     CameraMotion,
@@ -33,14 +34,17 @@ __all__ = [
     "InputError",
     "LKEstimator",
     "MotionEstimator",
+    "MotionSource",
     "ORBEstimator",
     "Tracker",
     "TrackerConfig",
     "TrackerError",
     "Tracks",
     "assign",
+    "cxcywh_to_xyxy",
     "iou_matrix",
     "make_estimator",
     "xywh_to_xyxy",
     "xyxy_to_cxcywh",
+    "xyxy_to_xywh",
 ]

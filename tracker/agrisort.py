@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.association import assign, iou_matrix, xyxy_to_cxcywh
-from tracker.base import BackfilledBox, Tracker, Tracks
+from tracker.association import assign, iou_matrix, visible_fraction
+from tracker.base import BackfilledBox, MotionSource, Tracker, Tracks
+from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 from tracker.cmc import CameraMotion, MotionEstimator, check_frame, make_estimator
 from tracker.config import TrackerConfig
 from tracker.errors import InputError
@@ -16,25 +19,20 @@ __all__ = ["AgriSORT"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+Image = NDArray[np.uint8]
 
 # seconds summed frame by frame carry rounding error: 60 * (1 / 30) > 2.0
 _EPS = 1e-6
 
 
-def _cxcywh_to_xyxy(x: FloatArray) -> FloatArray:
-    half = x[:, 2:] / 2
-    return np.concatenate([x[:, :2] - half, x[:, :2] + half], axis=1)
+@dataclass(frozen=True)
+class _Detections:
+    """The detections of one frame that take part in association."""
 
-
-def _visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatArray:
-    if size is None or boxes.shape[0] == 0:
-        return np.ones(boxes.shape[0])
-    w, h = size
-    cw = np.clip(np.minimum(boxes[:, 2], w) - np.maximum(boxes[:, 0], 0), 0, None)
-    ch = np.clip(np.minimum(boxes[:, 3], h) - np.maximum(boxes[:, 1], 0), 0, None)
-    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(area > 0, cw * ch / area, 0.0)
+    index: IntArray  # (K,) their indices in the input
+    boxes: FloatArray  # (K, 4) [x1, y1, x2, y2]
+    scores: FloatArray  # (K,)
 
 
 class AgriSORT(Tracker):
@@ -100,7 +98,8 @@ class AgriSORT(Tracker):
 
     def _motion(
         self, frame: NDArray[np.uint8] | None, motion: FloatArray | None, scale: float = 1.0
-    ) -> tuple[CameraMotion, str]:
+    ) -> tuple[CameraMotion, MotionSource]:
+        """The camera motion of this frame: given, estimated on ``frame``, or a fallback."""
         if motion is not None:
             m = np.asarray(motion, dtype=np.float64)
             if m.shape == (2, 3):
@@ -161,7 +160,23 @@ class AgriSORT(Tracker):
         Returns:
             The tracks reported in this frame.
         """
-        cfg = self.config
+        dets, scale = self._check_inputs(boxes, scores, frame, image_size)
+        frame_index, dt, cam, source = self._predict(frame, motion, scale, timestamp)
+        match_det, det_free = self._associate(dets)
+        track_det = self._apply_matches(match_det, dets, dt)
+        track_det = self._spawn(det_free, dets, track_det, dt)
+        backfill, track_det = self._confirm_and_prune(frame_index, track_det)
+        return self._report(frame_index, track_det, cam, source, backfill)
+
+    def _check_inputs(
+        self, boxes: FloatArray, scores: FloatArray, frame: Image | None, image_size: tuple[int, int] | None
+    ) -> tuple[_Detections, float]:
+        """Validate one frame's input, record the image size and keep the usable detections.
+
+        Returns:
+            The detections with a high enough score and a non-empty box, and the scale from
+            the frame's pixels to the pixels the boxes refer to (1.0 unless both are known).
+        """
         det_boxes = np.asarray(boxes, dtype=np.float64)
         det_scores = np.asarray(scores, dtype=np.float64).reshape(-1)
         if det_boxes.size == 0:
@@ -184,26 +199,46 @@ class AgriSORT(Tracker):
                 self._size = (int(frame.shape[1]), int(frame.shape[0]))
             elif self._size is not None:
                 scale = frame.shape[1] / self._size[0]
+        valid = (det_scores >= self.config.min_score) & np.all(det_boxes[:, 2:] > det_boxes[:, :2], axis=1)
+        det_idx = np.flatnonzero(valid)
+        return _Detections(det_idx, det_boxes[det_idx], det_scores[det_idx]), scale
+
+    def _predict(
+        self, frame: Image | None, motion: FloatArray | None, scale: float, timestamp: float | None
+    ) -> tuple[int, float, CameraMotion, MotionSource]:
+        """Find the time step and the camera motion, and carry every track into this frame.
+
+        Returns:
+            This frame's index, the time step in seconds, the camera motion and its source.
+        """
         dt = self._dt(timestamp)
         cam, source = self._motion(frame, motion, scale)
         frame_index = self._frame_index
         self._frame_index += 1
+        self._kf.predict(cam.matrix, dt, self.config.predict_size)
+        return frame_index, dt, cam, source
 
-        kf = self._kf
-        kf.predict(cam.matrix, dt, cfg.predict_size)
+    def _associate(self, detections: _Detections) -> tuple[IntArray, BoolArray]:
+        """Match the predicted tracks to the detections, pass by pass.
 
-        valid = (det_scores >= cfg.min_score) & np.all(det_boxes[:, 2:] > det_boxes[:, :2], axis=1)
-        det_idx = np.flatnonzero(valid)
-        d_boxes, d_scores = det_boxes[det_idx], det_scores[det_idx]
-        n_tracks, n_dets = len(kf), len(det_idx)
+        The first pass matches the active tracks to the (high-score) detections; then, as the
+        configuration asks, the camera motion is refined with the matched tracks' residual,
+        the low-score pass matches what is left to low-score detections, and the world-memory
+        pass re-finds remembered tracks.
 
-        t_boxes = _cxcywh_to_xyxy(kf.x)
-        visible = _visible_fraction(t_boxes, self._size)
+        Returns:
+            For each track, the index into ``detections`` of its detection (-1: none), and for
+            each detection whether it is still free.
+        """
+        cfg = self.config
+        d_boxes, d_scores = detections.boxes, detections.scores
+        t_boxes = cxcywh_to_xyxy(self._kf.x)
+        visible = visible_fraction(t_boxes, self._size)
         confirmed = self._id > 0
         active = (~confirmed) | (~self._past(cfg.max_coast_s) & (visible >= cfg.min_visible))
-        match_det = np.full(n_tracks, -1, np.intp)
-        det_free = np.ones(n_dets, bool)
-        high = d_scores >= cfg.high_score if cfg.low_score_pass else np.ones(n_dets, bool)
+        match_det = np.full(len(self._kf), -1, np.intp)
+        det_free = np.ones(len(d_scores), bool)
+        high = d_scores >= cfg.high_score if cfg.low_score_pass else np.ones(len(d_scores), bool)
 
         def run_pass(tracks: IntArray, dets: IntArray, gate: float) -> IntArray:
             if len(tracks) == 0 or len(dets) == 0:
@@ -215,14 +250,7 @@ class AgriSORT(Tracker):
 
         first = run_pass(np.flatnonzero(active), np.flatnonzero(high), cfg.iou_threshold)
         if cfg.refine_motion:
-            reliable = first[confirmed[first] & (self._misses[first] == 0)]
-            if len(reliable) >= 3:
-                residual = np.median(
-                    xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0
-                )
-                rest = np.flatnonzero(match_det < 0)
-                kf.shift(rest, residual)
-                t_boxes[rest] = _cxcywh_to_xyxy(kf.x[rest])
+            self._refine_motion(first, match_det, t_boxes, d_boxes)
         if cfg.low_score_pass:
             run_pass(
                 np.flatnonzero(active & confirmed & (match_det < 0)),
@@ -233,7 +261,33 @@ class AgriSORT(Tracker):
             run_pass(
                 np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou
             )
+        return match_det, det_free
 
+    def _refine_motion(
+        self, first: IntArray, match_det: IntArray, t_boxes: FloatArray, d_boxes: FloatArray
+    ) -> None:
+        """Shift the unmatched tracks by the median residual of the reliable first-pass matches.
+
+        Reliable: confirmed and matched in the previous frame too; at least 3 are needed. The
+        shifted tracks' rows of ``t_boxes`` are updated in place.
+        """
+        kf, confirmed = self._kf, self._id > 0
+        reliable = first[confirmed[first] & (self._misses[first] == 0)]
+        if len(reliable) >= 3:
+            residual = np.median(
+                xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0
+            )
+            rest = np.flatnonzero(match_det < 0)
+            kf.shift(rest, residual)
+            t_boxes[rest] = cxcywh_to_xyxy(kf.x[rest])
+
+    def _apply_matches(self, match_det: IntArray, dets: _Detections, dt: float) -> NDArray[np.int64]:
+        """Correct the matched tracks with their detections and count hits and misses.
+
+        Returns:
+            For each track, the input index of its detection in this frame (-1: none).
+        """
+        kf, det_idx, d_boxes, d_scores = self._kf, dets.index, dets.boxes, dets.scores
         matched = np.flatnonzero(match_det >= 0)
         kf.update(matched, xyxy_to_cxcywh(d_boxes[match_det[matched]]), dt)
         m_scores = d_scores[match_det[matched]]
@@ -245,13 +299,20 @@ class AgriSORT(Tracker):
         self._since[unmatched] += dt
         self._misses[matched] = 0
         self._since[matched] = 0.0
-        # the input index of each track's detection in this frame
-        track_det = np.where(match_det >= 0, det_idx[np.maximum(match_det, 0)] if n_dets else -1, -1)
+        return np.where(match_det >= 0, det_idx[np.maximum(match_det, 0)] if len(det_idx) else -1, -1)
 
-        # every detection left unmatched starts a tentative track
+    def _spawn(
+        self, det_free: BoolArray, dets: _Detections, track_det: NDArray[np.int64], dt: float
+    ) -> NDArray[np.int64]:
+        """Start a tentative track at every detection left unmatched.
+
+        Returns:
+            ``track_det`` extended with the input index of each new track's detection.
+        """
+        det_idx, d_boxes, d_scores = dets.index, dets.boxes, dets.scores
         new = np.flatnonzero(det_free)
         if len(new):
-            kf.add(xyxy_to_cxcywh(d_boxes[new]), dt)
+            self._kf.add(xyxy_to_cxcywh(d_boxes[new]), dt)
             keys = np.arange(self._next_key, self._next_key + len(new), dtype=np.int64)
             self._next_key += len(new)
             self._key = np.concatenate([self._key, keys])
@@ -262,8 +323,7 @@ class AgriSORT(Tracker):
             self._score_sum = np.concatenate([self._score_sum, d_scores[new]])
             self._last_score = np.concatenate([self._last_score, d_scores[new]])
             track_det = np.concatenate([track_det, det_idx[new]])
-        backfill, track_det = self._confirm_and_prune(frame_index, track_det)
-        return self._report(frame_index, track_det, cam, source, backfill)
+        return track_det
 
     def _confirm_and_prune(
         self, frame_index: int, track_det: NDArray[np.int64]
@@ -284,7 +344,7 @@ class AgriSORT(Tracker):
                 out.append(BackfilledBox(f, int(self._id[i]), box, score))
         if cfg.backfill:
             still = np.flatnonzero((self._id == 0) & (track_det >= 0))
-            boxes = _cxcywh_to_xyxy(x[still])
+            boxes = cxcywh_to_xyxy(x[still])
             for j, i in enumerate(still):
                 self._history.setdefault(int(self._key[i]), []).append(
                     (frame_index, self._clip(boxes[j : j + 1])[0], float(self._last_score[i]))
@@ -294,7 +354,7 @@ class AgriSORT(Tracker):
         if cfg.world_memory:
             drop |= (self._id > 0) & self._past(cfg.memory_s)
         else:
-            vis = _visible_fraction(_cxcywh_to_xyxy(x), self._size)
+            vis = visible_fraction(cxcywh_to_xyxy(x), self._size)
             drop |= (self._id > 0) & (self._past(cfg.max_coast_s) | (vis < cfg.min_visible))
         if drop.any():
             for key in self._key[drop & (self._id == 0)]:
@@ -317,12 +377,12 @@ class AgriSORT(Tracker):
         frame_index: int,
         track_det: NDArray[np.int64],
         cam: CameraMotion,
-        source: str,
+        source: MotionSource,
         backfill: list[BackfilledBox],
     ) -> Tracks:
         cfg = self.config
-        boxes = _cxcywh_to_xyxy(self._kf.x)
-        vis = _visible_fraction(boxes, self._size)
+        boxes = cxcywh_to_xyxy(self._kf.x)
+        vis = visible_fraction(boxes, self._size)
         matched = track_det >= 0
         show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | ~self._past(cfg.max_coast_s))
         idx = np.flatnonzero(show)

@@ -1,4 +1,7 @@
-"""IoU between boxes and the gated Hungarian assignment."""
+"""IoU between boxes, their visible fraction and the gated Hungarian assignment.
+
+The box conversions live in :mod:`tracker.boxes`.
+"""
 
 from __future__ import annotations
 
@@ -8,23 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["Assignment", "assign", "iou_matrix", "xywh_to_xyxy", "xyxy_to_cxcywh"]
+__all__ = ["Assignment", "assign", "iou_matrix", "visible_fraction"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-
-
-def xywh_to_xyxy(boxes: FloatArray) -> FloatArray:
-    """Convert (N, 4) [x, y, w, h] (top-left origin) to [x1, y1, x2, y2]."""
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
-
-
-def xyxy_to_cxcywh(boxes: FloatArray) -> FloatArray:
-    """Convert (N, 4) [x1, y1, x2, y2] to the filter's [xc, yc, w, h]."""
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    wh = b[:, 2:] - b[:, :2]
-    return np.concatenate([b[:, :2] + wh / 2, wh], axis=1)
 
 
 def iou_matrix(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -51,6 +41,26 @@ def iou_matrix(a: FloatArray, b: FloatArray) -> FloatArray:
         out = np.where(union > 0, inter / union, 0.0)
     return out
 
+
+
+def visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatArray:
+    """Fraction of each box's area inside the image.
+
+    Args:
+        boxes: (N, 4) boxes [x1, y1, x2, y2].
+        size: (width, height) of the image; None: unknown, every box counts as fully visible.
+
+    Returns:
+        (N,) fractions in [0, 1]; boxes without area give 0.
+    """
+    if size is None or boxes.shape[0] == 0:
+        return np.ones(boxes.shape[0])
+    w, h = size
+    cw = np.clip(np.minimum(boxes[:, 2], w) - np.maximum(boxes[:, 0], 0), 0, None)
+    ch = np.clip(np.minimum(boxes[:, 3], h) - np.maximum(boxes[:, 1], 0), 0, None)
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(area > 0, cw * ch / area, 0.0)
 
 @dataclass(frozen=True)
 class Assignment:

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.cmc import CameraMotion
+from tracker.cmc_base import CameraMotion
 
-__all__ = ["BackfilledBox", "Tracker", "Tracks"]
+__all__ = ["BackfilledBox", "MotionSource", "Tracker", "Tracks"]
+
+MotionSource = Literal["estimate", "given", "fallback-identity", "fallback-last", "none"]
+"""Where a frame's camera motion came from: estimated on the frame, given by the caller, the
+identity or the last good estimate after a failed one, or none at all (no frame, no motion)."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +48,7 @@ class Tracks:
             by the camera motion alone.
         det_index: (M,) index of the matched detection in the input, -1 when coasting.
         motion: The camera motion applied to the tracks in this frame.
-        motion_source: "estimate", "given", "fallback-identity", "fallback-last" or "none".
+        motion_source: Where ``motion`` came from (see :data:`MotionSource`).
         backfill: Boxes of earlier frames of the tracks confirmed in this frame.
     """
 
@@ -54,7 +59,7 @@ class Tracks:
     coasting: NDArray[np.bool_]
     det_index: NDArray[np.int64]
     motion: CameraMotion
-    motion_source: str
+    motion_source: MotionSource
     backfill: list[BackfilledBox] = field(default_factory=list)
 
     def __len__(self) -> int:
@@ -73,8 +78,21 @@ class Tracker(ABC):
         *,
         timestamp: float | None = None,
         motion: NDArray[np.float64] | None = None,
+        image_size: tuple[int, int] | None = None,
     ) -> Tracks:
-        """Advance by one frame and return the tracks in it."""
+        """Advance by one frame and return the tracks in it.
+
+        Args:
+            boxes: (N, 4) detections [x1, y1, x2, y2] in pixels (N may be 0).
+            scores: (N,) detection scores.
+            frame: The image (BGR or grey uint8), for camera-motion estimation; optional.
+            timestamp: The frame's time in seconds; optional.
+            motion: A known previous->current 3x3 (or 2x3) camera transform; optional.
+            image_size: (width, height) of the image the boxes refer to; optional.
+
+        Returns:
+            The tracks reported in this frame.
+        """
 
     @abstractmethod
     def reset(self) -> None:

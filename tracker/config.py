@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from tracker.cmc import CMC_METHODS
@@ -130,7 +130,3 @@ class TrackerConfig:
         if unknown:
             raise ConfigError(f"unknown tracker option(s): {', '.join(unknown)}")
         return replace(base, **overrides)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The options as a plain dictionary (for summaries)."""
-        return asdict(self)

@@ -8,7 +8,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import BinaryIO, Literal
 
 import zstandard
 
@@ -19,11 +19,15 @@ __all__ = [
     "Damage",
     "RawMessage",
     "Recording",
+    "RecordingKind",
     "TopicInfo",
     "in_time_order",
     "normalise_type",
     "open_checked",
 ]
+
+RecordingKind = Literal["mcap", "ros2-mcap", "ros2-db3", "ros1"]
+"""What a recording is: an MCAP file, a ROS 2 bag with MCAP or SQLite storage, or a ROS 1 bag."""
 
 REORDER_WINDOW = 512
 """Messages held to put a file read in file order into log-time order."""
@@ -166,7 +170,7 @@ class Recording(ABC):
     """
 
     path: Path
-    kind: str
+    kind: RecordingKind
     ros_version: int
     profile: str = ""
 
@@ -178,6 +182,17 @@ class Recording(ABC):
     def truncated(self) -> bool:
         """True when the recording was cut off (or damaged) and not every message could be read."""
         return bool(self.damage)
+
+    @property
+    def chunk_compression(self) -> str | None:
+        """The compression of the recording's MCAP chunks, for an MCAP output to use the same.
+
+        Returns:
+            ``"zstd"``, ``"lz4"``... as the first chunk of the (first) file declares it, ``""`` for
+            uncompressed chunks, or None when the recording has no MCAP chunk index (a bag of another
+            storage, or an MCAP file without chunks or read without its index).
+        """
+        return None
 
     @property
     @abstractmethod

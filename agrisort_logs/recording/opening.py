@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
 from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.bags import RosbagsRecording
-from agrisort_logs.recording.mcapfile import MAGIC, McapRecording
+from agrisort_logs.recording.mcapfile import McapRecording
+from agrisort_logs.recording.mcaprecords import MAGIC
 from agrisort_logs.recording.model import Recording
+from agrisort_logs.recording.ros1bag import Ros1BagRecording
 from agrisort_logs.recording.ros1scan import Ros1ScanRecording
 from agrisort_logs.recording.sqlite import Db3Recording
 
@@ -26,29 +29,50 @@ def _magic(path: Path) -> bytes:
         raise RecordingError(f"{path}: cannot open ({err.strerror}); check the path and permissions") from err
 
 
-def _bag_files(folder: Path) -> list[str]:
-    """The storage files that metadata.yaml lists, in order (empty when it lists none)."""
-    meta = folder / "metadata.yaml"
-    if not meta.is_file():
-        return []
-    text = meta.read_text(encoding="utf-8", errors="replace")
-    block = re.search(r"relative_file_paths:\s*\n((?:\s*-\s*.+\n?)+)", text)
-    if not block:
-        return []
-    return [m.strip().strip("'\"") for m in re.findall(r"-\s*(.+)", block.group(1))]
+_METADATA_HINT = "rebuild it with `ros2 bag reindex` on a copy of the bag"
 
 
-def _message_compression(folder: Path) -> str:
-    """The per-message compression format metadata.yaml declares ("" for none)."""
+def _yaml_problem(err: YAMLError) -> str:
+    """What is wrong with a YAML text, on one line."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} at line {mark.line + 1}"
+    return " ".join(str(err).split())
+
+
+def _bag_metadata(folder: Path) -> tuple[list[str], str]:
+    """What a ROS 2 bag folder's metadata.yaml says about its storage.
+
+    Returns:
+        The storage files it lists, in order (empty when it lists none), and the per-message compression
+        format it declares (``""`` for none); ``([], "")`` when the folder has no metadata.yaml.
+
+    Raises:
+        RecordingError: metadata.yaml cannot be read, is not YAML, or is not rosbag2 metadata (no
+            ``rosbag2_bagfile_information.relative_file_paths`` list).
+    """
     meta = folder / "metadata.yaml"
     if not meta.is_file():
-        return ""
-    text = meta.read_text(encoding="utf-8", errors="replace")
-    mode = re.search(r"compression_mode:\s*['\"]?(\w*)", text)
-    fmt = re.search(r"compression_format:\s*['\"]?(\w*)", text)
-    if mode is None or fmt is None or mode.group(1).lower() != "message":
-        return ""
-    return fmt.group(1).lower()
+        return [], ""
+    try:
+        text = meta.read_text(encoding="utf-8", errors="replace")
+    except OSError as err:
+        raise RecordingError(f"{meta}: cannot open ({err.strerror}); check the path and permissions") from err
+    try:
+        doc = YAML(typ="safe").load(text)
+    except YAMLError as err:
+        raise RecordingError(f"{meta}: not valid YAML ({_yaml_problem(err)}); {_METADATA_HINT}") from err
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    paths = info.get("relative_file_paths") if isinstance(info, dict) else None
+    if not isinstance(info, dict) or not isinstance(paths, list):
+        raise RecordingError(
+            f"{meta}: not rosbag2 metadata (no rosbag2_bagfile_information.relative_file_paths list); "
+            + _METADATA_HINT
+        )
+    mode = str(info.get("compression_mode") or "").lower()
+    fmt = str(info.get("compression_format") or "").lower()
+    return [str(name) for name in paths if name is not None], (fmt if mode == "message" else "")
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -67,14 +91,14 @@ def open_recording(path: str | Path) -> Recording:
     if not p.exists():
         raise RecordingError(f"{p}: no such file or folder; give an .mcap file, a ROS 2 bag folder or a .bag")
     if p.is_dir():
-        listed = [p / name for name in _bag_files(p)]
+        names, compression = _bag_metadata(p)
+        listed = [p / name for name in names]
         files = [f for f in listed if f.is_file()] or sorted(p.glob("*.mcap")) + sorted(p.glob("*.db3"))
         if any(f.suffix not in (".mcap", ".db3") for f in files):
             raise RecordingError(
                 f"{p}: storage file {files[0].name} is compressed or of an unknown kind; "
                 "decompress the bag (ros2 bag convert) and retry"
             )
-        compression = _message_compression(p)
         if compression not in ("", "zstd"):
             raise RecordingError(
                 f"{p}: messages compressed with {compression!r}; decompress the bag and retry"
@@ -98,7 +122,7 @@ def open_recording(path: str | Path) -> Recording:
         return McapRecording(p)
     if head.startswith(_ROS1_MAGIC[:9]):
         try:
-            return RosbagsRecording(p, "ros1")
+            return Ros1BagRecording(p)
         except RecordingError as err:
             cause = str(err.__cause__ or err)
             if not head.startswith(_ROS1_MAGIC) or any(

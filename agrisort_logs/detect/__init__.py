@@ -1,0 +1,11 @@
+"""Where frames get their detections: a Detection2DArray topic paired by stamp, or a MOT det.txt.
+
+Every source has the same small interface (:class:`DetectionSource`): frames go in as they are read,
+come out in order once their detections are settled.
+"""
+
+from agrisort_logs.detect.base import DetectionKind, DetectionSource, Detections, Frame
+from agrisort_logs.detect.motfile import FileDetections
+from agrisort_logs.detect.topic import TopicDetections
+
+__all__ = ["DetectionKind", "DetectionSource", "Detections", "FileDetections", "Frame", "TopicDetections"]

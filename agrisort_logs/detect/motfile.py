@@ -1,0 +1,46 @@
+"""Detections from a MOT det.txt: frame k of the file is the k-th image of the camera (from 1)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from agrisort_logs.detect.base import DetectionKind, DetectionSource, Detections, Frame
+from agrisort_logs.mot import read_detections
+
+__all__ = ["FileDetections"]
+
+
+class FileDetections(DetectionSource):
+    """A camera's detections from a MOT det.txt, read whole when the source is made.
+
+    Args:
+        path: The det.txt.
+        max_pending: Frames held at most (a file's frames never wait).
+        max_pending_bytes: Bytes of image data held at most.
+
+    Raises:
+        DetectionFileError: The file is missing or malformed.
+    """
+
+    kind: DetectionKind = "file"
+
+    def __init__(self, path: Path, max_pending: int = 64, max_pending_bytes: int = 64 << 20) -> None:
+        super().__init__(max_pending, max_pending_bytes)
+        self.path = path
+        self._frames = read_detections(path)
+
+    @property
+    def description(self) -> str:
+        """``file <path>``."""
+        return f"file {self.path}"
+
+    def push_frame(self, frame: Frame) -> None:
+        """Give the frame the file's boxes for its index (class "grape")."""
+        fd = self._frames.get(frame.index + 1)
+        if fd is not None:
+            frame.detections = Detections(fd.boxes, fd.scores, ["grape"] * len(fd.scores))
+        super().push_frame(frame)
+
+    def ready(self, final: bool) -> list[Frame]:
+        """Every held frame: a file's detections are known up front."""
+        return [self._pop() for _ in range(len(self.pending))]

@@ -1,0 +1,150 @@
+"""One camera of a ``process`` run: its detection source, its tracker, its output topics and counters."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from agrisort_logs.detect import DetectionSource, FileDetections, Frame, TopicDetections
+from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
+from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessage
+from agrisort_logs.recording.topics import detection_topics, pick_cameras
+from agrisort_logs.write.outputs import CameraTopics
+from agrisort_logs.write.summary import CameraSummary
+from tracker import AgriSORT, TrackerConfig, Tracks
+
+__all__ = ["Camera", "Cameras"]
+
+log = logging.getLogger(__name__)
+
+_EARLIER_FRAMES = 4096
+"""Tracker frames whose (frame index, stamp) are kept for backfilled boxes."""
+
+
+class Camera:
+    """One image topic's state through a run.
+
+    Args:
+        info: The image topic.
+        source: Where its frames get their detections.
+        config: Tracker settings.
+        work_width: Width JPEGs may be decoded down to (0: full size).
+    """
+
+    def __init__(self, info: TopicInfo, source: DetectionSource, config: TrackerConfig, work_width: int) -> None:
+        self.info = info
+        self.source = source
+        self.tracker = AgriSORT(config)
+        self.work_width = work_width
+        self.topics = CameraTopics(info.topic)
+        self.summary = CameraSummary(
+            image_topic=info.topic,
+            msgtype=info.msgtype,
+            detections_source=source.description,
+            annotations_topic=self.topics.annotations,
+            tracks_topic=self.topics.tracks,
+        )
+        self.earlier: dict[int, tuple[int, int]] = {}  # tracker frame index -> (frame index, stamp)
+
+    def on_image(self, msg: RawMessage, img: ImageMessage) -> None:
+        """Take a new image message; it waits in the detection source."""
+        frame = Frame(self.summary.frames_read, msg.log_time, img.stamp_ns or msg.log_time, img.frame_id, img)
+        self.summary.frames_read += 1
+        self.source.push_frame(frame)
+
+    def skip(self, path: Path, index: int, log_time: int, reason: str, stamp_ns: int | None = None) -> None:
+        """Count a frame that cannot be used, name it in the summary and warn."""
+        self.summary.frames_skipped += 1
+        entry: dict[str, Any] = {"frame_index": index}
+        if stamp_ns is not None:
+            entry["stamp_ns"] = stamp_ns
+        entry.update(log_time=log_time, reason=reason)
+        self.summary.skipped.append(entry)
+        log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
+
+    def track(self, frame: Frame, decoded: DecodedFrame) -> Tracks:
+        """Track one decoded frame with its detections."""
+        s = self.summary
+        s.width, s.height = decoded.width, decoded.height
+        self.earlier[self.tracker.frame_count] = (frame.index, frame.stamp_ns)
+        d = frame.detections
+        tracks = self.tracker.update(
+            d.boxes,
+            d.scores,
+            decoded.image,
+            timestamp=frame.stamp_ns * 1e-9,
+            image_size=(decoded.width, decoded.height),
+        )
+        s.frames_decoded += 1
+        s.detections += len(d.scores)
+        return tracks
+
+    def forget_old_frames(self) -> None:
+        """Bound the frames kept for backfilled boxes."""
+        while len(self.earlier) > _EARLIER_FRAMES:
+            del self.earlier[next(iter(self.earlier))]
+
+    def finish(self) -> CameraSummary:
+        """The camera's summary, with the tracker's and the source's counts."""
+        self.summary.tracks = self.tracker.track_count
+        self.summary.motion_failures = self.tracker.motion_failures
+        self.summary.frames_without_detections = self.source.frames_without_detections
+        return self.summary
+
+
+class Cameras:
+    """The cameras of a run, found by the recording's topic ids.
+
+    Args:
+        rec: The open recording.
+        decoder: Its message decoder (to read the image topics' first messages).
+        image_topics: Cameras asked for (empty: the only colour image topic).
+        detections_topics: Detection2DArray topic per image topic ("" means the only camera).
+        detections_files: MOT det.txt per image topic ("" means the only camera).
+        config: Tracker settings.
+        work_width: Width JPEGs may be decoded down to (0: full size).
+        max_pending: Frames of one camera held while waiting for their detections.
+        max_pending_bytes: Bytes of image data of one camera held while waiting.
+
+    Raises:
+        TopicError: A topic asked for is missing, or no camera can be chosen.
+        EncodingError: A chosen topic's encoding cannot be decoded.
+        UsageError: The options do not fit the recording.
+        DetectionFileError: A det.txt cannot be read.
+    """
+
+    def __init__(
+        self,
+        rec: Recording,
+        decoder: MessageDecoder,
+        image_topics: list[str],
+        detections_topics: dict[str, str],
+        detections_files: dict[str, Path],
+        config: TrackerConfig,
+        work_width: int,
+        max_pending: int,
+        max_pending_bytes: int,
+    ) -> None:
+        infos = pick_cameras(rec, decoder, image_topics)
+        det_topics = detection_topics(rec, infos, detections_topics, detections_files)
+        files = dict(detections_files)
+        if "" in files:
+            files[infos[0].topic] = files.pop("")
+        self.by_image: dict[int, Camera] = {}
+        self.by_detections: dict[int, list[Camera]] = {}
+        for info in infos:
+            source: DetectionSource
+            if info.topic in det_topics:
+                det = det_topics[info.topic]
+                ids = frozenset(t.id for t in rec.topics.values() if t.topic == det.topic)
+                source = TopicDetections(det.topic, ids, max_pending, max_pending_bytes)
+            else:
+                source = FileDetections(files[info.topic], max_pending, max_pending_bytes)
+            cam = Camera(info, source, config, work_width)
+            for i in sorted(source.topic_ids):
+                self.by_detections.setdefault(i, []).append(cam)
+            for t in rec.topics.values():
+                if t.topic == info.topic and t.msgtype in IMAGE_TYPES:
+                    self.by_image[t.id] = cam
+        self.all = list(dict.fromkeys(self.by_image.values()))

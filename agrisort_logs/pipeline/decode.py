@@ -1,0 +1,87 @@
+"""Decoding images for tracking on worker threads, handed back in the order they were submitted."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+
+from agrisort_logs.detect import Frame
+from agrisort_logs.errors import EncodingError, FrameError
+from agrisort_logs.pipeline.camera import Camera
+from agrisort_logs.recording.imagedecode import decode_image, jpeg_size, reduction_for
+from agrisort_logs.recording.images import DecodedFrame, ImageMessage
+
+__all__ = ["DecodeQueue", "decode_for_tracking"]
+
+_Result = tuple[DecodedFrame | None, str, float]
+Decoded = Callable[[Camera, Frame, DecodedFrame | None, str], None]
+"""Called with each frame in order: the decoded image, or None and the reason it failed."""
+
+
+def decode_for_tracking(img: ImageMessage, work_width: int) -> DecodedFrame:
+    """Decode an image as grey, a JPEG at the smallest DCT scale still ``work_width`` wide (0: full size).
+
+    Raises:
+        FrameError: The data is corrupt.
+        EncodingError: The encoding cannot be decoded.
+    """
+    reduce = 1
+    if img.compressed:
+        size = jpeg_size(img.data if isinstance(img.data, bytes) else bytes(img.data[:65536]))
+        if size is not None:
+            reduce = reduction_for(size[0], work_width)
+    return decode_image(img, grey=True, reduce=reduce)
+
+
+def _decode_timed(img: ImageMessage, work_width: int) -> _Result:
+    """Decode on a worker: (frame or None, the reason it failed, seconds spent)."""
+    t0 = time.perf_counter()
+    try:
+        return decode_for_tracking(img, work_width), "", time.perf_counter() - t0
+    except (FrameError, EncodingError) as err:
+        return None, str(err), time.perf_counter() - t0
+
+
+class DecodeQueue:
+    """Frames decoded ahead on ``workers`` threads (0: on the caller's thread), at most ``workers + 1`` at once.
+
+    Args:
+        workers: Decoding threads.
+        on_decoded: Called on the caller's thread with each frame, in submission order.
+        timings: ``decode`` (seconds spent decoding) and ``decode_wait`` (seconds waited) are added here.
+    """
+
+    def __init__(self, workers: int, on_decoded: Decoded, timings: dict[str, float]) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=workers) if workers > 0 else None
+        self._inflight: deque[tuple[Camera, Frame, Future[_Result] | None]] = deque()
+        self._depth = max(1, workers) + 1
+        self._on_decoded = on_decoded
+        self._timings = timings
+
+    def submit(self, cam: Camera, frames: list[Frame]) -> None:
+        """Queue frames for decoding; hands on the oldest ones while too many are in flight."""
+        for f in frames:
+            fut = self._pool.submit(_decode_timed, f.image, cam.work_width) if self._pool is not None else None
+            self._inflight.append((cam, f, fut))
+            while len(self._inflight) > self._depth:
+                self._finish_one()
+
+    def drain(self) -> None:
+        """Hand on every frame still in flight."""
+        while self._inflight:
+            self._finish_one()
+
+    def close(self) -> None:
+        """Stop the workers (frames not handed on are dropped)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def _finish_one(self) -> None:
+        cam, frame, fut = self._inflight.popleft()
+        t0 = time.perf_counter()
+        decoded, why, spent = fut.result() if fut is not None else _decode_timed(frame.image, cam.work_width)
+        self._timings["decode"] += spent
+        self._timings["decode_wait"] += time.perf_counter() - t0
+        self._on_decoded(cam, frame, decoded, why)

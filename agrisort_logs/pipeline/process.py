@@ -1,0 +1,231 @@
+"""``agrisort-logs process``: a recording in; annotated recording, Parquet tables and a summary out.
+
+One pass over the recording in log-time order, through the stages: the reader (:mod:`agrisort_logs.recording`)
+yields raw messages; every message is copied to the outputs (:mod:`agrisort_logs.write`); each camera's
+images wait in its detection source (:mod:`agrisort_logs.detect`) until their detections are settled, are
+decoded on a worker thread (:mod:`agrisort_logs.pipeline.decode`) and tracked by the camera's own
+:class:`tracker.AgriSORT`; the tracks go out as messages and table rows.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agrisort_logs import __version__
+from agrisort_logs.detect import Detections, Frame
+from agrisort_logs.errors import FrameError, MessageError
+from agrisort_logs.pipeline.camera import Camera, Cameras
+from agrisort_logs.pipeline.decode import DecodeQueue
+from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
+from agrisort_logs.recording.images import DecodedFrame, image_message
+from agrisort_logs.rosmsgs import decode_detections, make_typestore
+from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
+from tracker import TrackerConfig
+
+__all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "process_recording"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ProcessOptions:
+    """What ``process`` does with a recording.
+
+    Attributes:
+        image_topics: Cameras to process (empty: the recording's only colour image topic).
+        detections_topics: Detection2DArray topic per image topic (key "" means the only camera).
+        detections_files: MOT det.txt file per image topic (key "" means the only camera).
+        config: Tracker settings (its fps is used only where frames have no stamps).
+        max_pending: Frames of one camera held while waiting for their detections message.
+        max_pending_bytes: Bytes of image data of one camera held while waiting (raw images are big).
+        decode_workers: Threads that decode images (0: decode on the main thread).
+        fast_decode: Decode JPEGs straight to grey at a reduced scale that still covers the camera-motion
+            working width (False: full-size decode, which the estimator then shrinks).
+        progress: Show a progress bar.
+    """
+
+    image_topics: list[str] = field(default_factory=list)
+    detections_topics: dict[str, str] = field(default_factory=dict)
+    detections_files: dict[str, Path] = field(default_factory=dict)
+    config: TrackerConfig = field(default_factory=lambda: TrackerConfig.preset("default"))
+    max_pending: int = 64
+    max_pending_bytes: int = 64 << 20
+    decode_workers: int = 1
+    fast_decode: bool = True
+    progress: bool = False
+
+
+class _Run:
+    """One recording through the stages."""
+
+    def __init__(self, rec: Recording, opts: ProcessOptions, out_dir: Path) -> None:
+        self.rec, self.opts, self.out_dir = rec, opts, out_dir
+        self.store = make_typestore(rec.ros_version)  # the one type store: input definitions and outputs
+        self.decoder = MessageDecoder(rec.ros_version, self.store)
+        keys = ("read_copy", "deserialise", "decode", "decode_wait", "track", "write")
+        self.timings = dict.fromkeys(keys, 0.0)
+        self.n_read = 0
+
+    def run(self) -> ProcessSummary:
+        t_start = time.perf_counter()
+        opts, tm = self.opts, self.timings
+        work_width = opts.config.cmc_work_width if opts.fast_decode else 0
+        self.cams = Cameras(
+            self.rec,
+            self.decoder,
+            opts.image_topics,
+            opts.detections_topics,
+            opts.detections_files,
+            opts.config,
+            work_width,
+            opts.max_pending,
+            opts.max_pending_bytes,
+        )
+        self.outputs = RunOutputs(self.rec, self.out_dir, self.store)
+        try:
+            self.outputs.start([c.topics for c in self.cams.all])
+            self._loop()
+            t0 = time.perf_counter()
+            self.outputs.commit()
+            tm["write"] += time.perf_counter() - t0
+        except BaseException:
+            self.outputs.abort()
+            raise
+        summary = self._summary()
+        summary.timings_s = {k: round(v, 3) for k, v in tm.items()}
+        summary.timings_s["total"] = round(time.perf_counter() - t_start, 3)
+        frames = sum(c.frames_decoded for c in summary.cameras)
+        summary.timings_s["frames_per_s"] = round(frames / max(summary.timings_s["total"], 1e-9), 1)
+        write_summary(self.out_dir / "summary.json", summary)
+        return summary
+
+    def _loop(self) -> None:
+        """Read every message once: copy it, route images and detections, track what is settled."""
+        rec, tm = self.rec, self.timings
+        queue = DecodeQueue(self.opts.decode_workers, self._track, tm)
+        bar = _progress(self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), recording_stem(rec.path))
+        try:
+            t_read = time.perf_counter()
+            for msg in rec.messages():
+                self.n_read += 1
+                self.outputs.writer.copy(msg)
+                if msg.topic_id in self.cams.by_image or msg.topic_id in self.cams.by_detections:
+                    t0 = time.perf_counter()
+                    tm["read_copy"] += t0 - t_read
+                    self._route(msg, queue)
+                    t_read = time.perf_counter()
+                if bar is not None:
+                    bar.update(1)
+            tm["read_copy"] += time.perf_counter() - t_read
+            for cam in self.cams.all:
+                queue.submit(cam, cam.source.ready(final=True))
+            queue.drain()
+        finally:
+            queue.close()
+            if bar is not None:
+                bar.close()
+
+    def _route(self, msg: RawMessage, queue: DecodeQueue) -> None:
+        """An image goes to its camera's detection source; a detections message to its cameras' sources."""
+        info = self.rec.topics[msg.topic_id]
+        cam = self.cams.by_image.get(msg.topic_id)
+        t0 = time.perf_counter()
+        try:
+            obj = self.decoder.decode(info, msg.data)
+            if cam is not None:
+                img = image_message(info.msgtype, obj, encoding=info.encoding)
+        except (MessageError, FrameError) as err:
+            self.timings["deserialise"] += time.perf_counter() - t0
+            if cam is not None:
+                cam.summary.frames_read += 1
+                cam.skip(self.rec.path, cam.summary.frames_read - 1, msg.log_time, str(err))
+            else:
+                log.warning("%s: a detections message on %s skipped: %s", self.rec.path, info.topic, err)
+            return
+        self.timings["deserialise"] += time.perf_counter() - t0
+        if cam is not None:
+            cam.on_image(msg, img)
+            queue.submit(cam, cam.source.ready(final=False))
+            return
+        try:
+            d = decode_detections(obj)
+        except MessageError as err:
+            log.warning("%s: a detections message on %s skipped: %s", self.rec.path, info.topic, err)
+            return
+        for c in self.cams.by_detections[msg.topic_id]:
+            c.source.push_detections(d.stamp_ns or msg.log_time, Detections(d.boxes, d.scores, d.class_ids))
+            queue.submit(c, c.source.ready(final=False))
+
+    def _track(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
+        """Track a decoded frame and write its outputs (a frame that did not decode is skipped)."""
+        if decoded is None:
+            cam.skip(self.rec.path, frame.index, frame.log_time, why, frame.stamp_ns)
+            return
+        t0 = time.perf_counter()
+        tracks = cam.track(frame, decoded)
+        t1 = time.perf_counter()
+        self.timings["track"] += t1 - t0
+        self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
+        d = frame.detections
+        cam.summary.track_rows += self.outputs.tables.add_frame(
+            cam.info.topic, frame.index, frame.stamp_ns, tracks, cam.earlier, (d.boxes, d.scores, d.class_ids)
+        )
+        cam.forget_old_frames()
+        self.timings["write"] += time.perf_counter() - t1
+
+    def _summary(self) -> ProcessSummary:
+        rec = self.rec
+        return ProcessSummary(
+            recording=str(rec.path),
+            kind=rec.kind,
+            software_version=__version__,
+            outputs=self.outputs.paths,
+            cameras=[c.finish() for c in self.cams.all],
+            messages_read=self.n_read,
+            messages_written=self.outputs.writer.messages,
+            truncated=rec.truncated,
+            damage=[d.reason for d in rec.damage],
+            tracker=asdict(self.opts.config),
+        )
+
+
+def _progress(enabled: bool, total: int, name: str) -> Any:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total or None, unit="msg", desc=name, leave=False)
+
+
+def process_recording(path: str | Path, out: str | Path, options: ProcessOptions | None = None) -> ProcessSummary:
+    """Track every chosen camera of a recording and write the outputs under ``out/<recording stem>/``.
+
+    Args:
+        path: MCAP file, ROS 2 bag folder or ROS 1 bag.
+        out: Output folder; the recording's outputs go into a sub-folder named after it.
+        options: What to process and how.
+
+    Returns:
+        The summary (also written as summary.json).
+
+    Raises:
+        RecordingError: The recording cannot be read.
+        TopicError: A topic asked for is missing, or no camera can be chosen.
+        EncodingError: A chosen topic's encoding cannot be decoded.
+        UsageError: The options do not fit the recording.
+        OutputError: An output cannot be written.
+    """
+    opts = options or ProcessOptions()
+    with open_recording(path) as rec:
+        summary = _Run(rec, opts, Path(out) / recording_stem(rec.path)).run()
+    if summary.truncated:
+        log.warning(
+            "%s: the recording is cut off or damaged (%s); read up to the last intact message",
+            path,
+            "; ".join(summary.damage),
+        )
+    return summary

@@ -1,0 +1,175 @@
+"""Sequence in, tracks out: the MOT-format tracking run behind ``agrisort-logs track``."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from agrisort_logs.mot import (
+    FrameDetections,
+    ResultRow,
+    SequenceInfo,
+    frame_paths,
+    read_detections,
+    write_results,
+)
+from tracker import AgriSORT, TrackerConfig, Tracks
+from tracker.base import MotionSource
+from tracker.boxes import xyxy_to_xywh
+
+__all__ = ["FrameMotion", "SequenceRun", "iter_frames", "track_frames", "track_sequence", "tracks_to_rows"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FrameMotion:
+    """The camera motion the tracker applied in one frame.
+
+    Attributes:
+        frame: 1-based frame number.
+        matrix: 3x3 transform from the previous frame's pixels to this frame's.
+        ok: False where the estimate failed (a fallback was used).
+        source: How the motion was obtained.
+    """
+
+    frame: int
+    matrix: NDArray[np.float64]
+    ok: bool
+    source: MotionSource
+
+
+@dataclass
+class SequenceRun:
+    """What one tracking run did.
+
+    Attributes:
+        name: Sequence name.
+        frames: Frames tracked.
+        tracks: Track IDs given out.
+        tracker_seconds: Time spent in the tracker (camera motion included, decoding excluded).
+        decode_seconds: Time spent reading and decoding images.
+        motion_failures: Frames whose camera-motion estimate failed (fallback used).
+        skipped_frames: Image files that could not be read or decoded (tracked without an image).
+        rows: The MOT result rows.
+        motion: Every frame's camera motion, in frame order.
+        output: The results file, when one was written.
+    """
+
+    name: str
+    frames: int = 0
+    tracks: int = 0
+    tracker_seconds: float = 0.0
+    decode_seconds: float = 0.0
+    motion_failures: int = 0
+    skipped_frames: list[str] = field(default_factory=list)
+    rows: list[ResultRow] = field(default_factory=list)
+    motion: list[FrameMotion] = field(default_factory=list)
+    output: Path | None = None
+
+    @property
+    def tracker_fps(self) -> float:
+        """Frames per second of the tracker alone."""
+        return self.frames / self.tracker_seconds if self.tracker_seconds > 0 else float("inf")
+
+
+def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uint8] | None]:
+    """Decode the sequence's images in order; an unreadable one yields None and is named in ``run``."""
+    for path in frame_paths(info):
+        t0 = time.perf_counter()
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        run.decode_seconds += time.perf_counter() - t0
+        if img is None:
+            log.warning("%s: cannot read or decode the image; tracking this frame without it", path)
+            run.skipped_frames.append(str(path))
+            yield None
+        else:
+            yield np.asarray(img, np.uint8)
+
+
+def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:
+    """MOT result rows (1-based frames, top-left x, y, w, h) of one update's tracks and backfill.
+
+    A coasting track's row has score 0: no detection supported it in that frame.
+    """
+    out: list[ResultRow] = []
+    f = tracks.frame_index + 1
+    xywh = xyxy_to_xywh(tracks.boxes)
+    for i, (x, y, w, h), s, c in zip(tracks.ids, xywh.tolist(), tracks.scores, tracks.coasting, strict=True):
+        out.append((f, int(i), x, y, w, h, 0.0 if c else float(s)))
+    for b in tracks.backfill:
+        x, y, w, h = xyxy_to_xywh(b.box)[0].tolist()
+        out.append((b.frame_index + 1, b.track_id, x, y, w, h, b.score))
+    return out
+
+
+def track_frames(
+    tracker: AgriSORT,
+    frames: Iterator[NDArray[np.uint8] | None],
+    detections: dict[int, FrameDetections],
+    info: SequenceInfo,
+    run: SequenceRun,
+    progress: bool = False,
+) -> None:
+    """Feed frames and their detections to the tracker; rows and timings go to ``run``."""
+    size = (info.width, info.height)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=info.length, desc=info.name, unit="frame", leave=False)
+    for k, frame in enumerate(frames, start=1):
+        det = detections.get(k, FrameDetections.empty())
+        t0 = time.perf_counter()
+        tracks = tracker.update(
+            det.boxes, det.scores, frame, timestamp=(k - 1) / info.frame_rate, image_size=size
+        )
+        run.tracker_seconds += time.perf_counter() - t0
+        run.rows.extend(tracks_to_rows(tracks))
+        run.motion.append(FrameMotion(k, tracks.motion.matrix, tracks.motion.ok, tracks.motion_source))
+        run.frames += 1
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    run.tracks = tracker.track_count
+    run.motion_failures = tracker.motion_failures
+
+
+def track_sequence(
+    info: SequenceInfo,
+    out_dir: Path | None,
+    config: TrackerConfig,
+    *,
+    progress: bool = False,
+    detections_file: Path | None = None,
+) -> SequenceRun:
+    """Track one MOT sequence and write ``out_dir/<name>.txt``.
+
+    Args:
+        info: The sequence.
+        out_dir: Where the results file goes; None writes nothing.
+        config: Tracker options; its fps is replaced by the sequence's frame rate.
+        progress: Show a progress bar.
+        detections_file: Detections to use instead of ``det/det.txt``.
+
+    Returns:
+        The run's counts, timings and rows.
+    """
+    from dataclasses import replace
+
+    dets = read_detections(detections_file or info.path / "det" / "det.txt", info.length)
+    tracker = AgriSORT(replace(config, fps=info.frame_rate))
+    run = SequenceRun(info.name)
+    track_frames(tracker, iter_frames(info, run), dets, info, run, progress)
+    if out_dir is not None:
+        run.output = out_dir / f"{info.name}.txt"
+        write_results(run.output, run.rows)
+    return run

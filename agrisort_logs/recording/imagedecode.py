@@ -1,0 +1,171 @@
+"""Decoding image messages for tracking.
+
+Raw images are read with their ``step`` padding and ``is_bigendian`` honoured; Bayer and YUV 4:2:2 are
+converted to BGR. Tracking needs the image only for camera-motion estimation, which works on a grey image
+about 640 pixels wide; so JPEGs are decoded straight to grey at 1/2, 1/4 or 1/8 scale (libjpeg's DCT
+scaling, several times faster than a full decode), and the full size is read from the JPEG header. Boxes
+stay in full-resolution pixels.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from agrisort_logs.errors import EncodingError, FrameError
+from agrisort_logs.recording.images import BAYER_TO_BGR, DEPTH, DecodedFrame, ImageMessage, image_kind
+
+__all__ = ["compressed_size", "decode_image", "jpeg_size", "reduction_for"]
+
+
+def jpeg_size(data: bytes | NDArray[np.uint8]) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's start-of-frame marker, or None when it has none."""
+    buf = bytes(data[:65536]) if not isinstance(data, bytes) else data
+    n = len(buf)
+    if n < 4 or buf[0] != 0xFF or buf[1] != 0xD8:
+        return None
+    pos = 2
+    while pos + 4 <= n:
+        if buf[pos] != 0xFF:
+            return None
+        marker = buf[pos + 1]
+        if marker == 0xFF:
+            pos += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            pos += 2
+            continue
+        (length,) = struct.unpack_from(">H", buf, pos + 2)
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            if pos + 9 > n:
+                return None
+            h, w = struct.unpack_from(">HH", buf, pos + 5)
+            return (int(w), int(h)) if w and h else None
+        pos += 2 + length
+    return None
+
+
+def compressed_size(data: bytes | NDArray[np.uint8]) -> tuple[int, int] | None:
+    """(width, height) of a JPEG or PNG from its header, or None when it is neither."""
+    buf = data if isinstance(data, bytes) else bytes(data[:65536])
+    return jpeg_size(buf) or _png_size(buf)
+
+
+def _png_size(buf: bytes) -> tuple[int, int] | None:
+    if len(buf) >= 24 and buf[:8] == b"\x89PNG\r\n\x1a\n" and buf[12:16] == b"IHDR":
+        w, h = struct.unpack_from(">II", buf, 16)
+        return int(w), int(h)
+    return None
+
+
+_REDUCED = {
+    (2, True): cv2.IMREAD_REDUCED_GRAYSCALE_2,
+    (4, True): cv2.IMREAD_REDUCED_GRAYSCALE_4,
+    (8, True): cv2.IMREAD_REDUCED_GRAYSCALE_8,
+    (2, False): cv2.IMREAD_REDUCED_COLOR_2,
+    (4, False): cv2.IMREAD_REDUCED_COLOR_4,
+    (8, False): cv2.IMREAD_REDUCED_COLOR_8,
+}
+
+
+def reduction_for(width: int, work_width: int) -> int:
+    """The largest JPEG scale factor (1, 2, 4 or 8) that keeps the image at least ``work_width`` wide."""
+    if work_width <= 0:
+        return 1
+    r = 1
+    while r < 8 and width // (r * 2) >= work_width:
+        r *= 2
+    return r
+
+
+def _decode_compressed(img: ImageMessage, grey: bool, reduce: int) -> DecodedFrame:
+    buf = img.data if isinstance(img.data, bytes) else bytes(img.data)
+    arr = np.frombuffer(buf, np.uint8)
+    size = jpeg_size(buf)
+    if size is None:
+        size = _png_size(buf)
+        reduce = 1  # only JPEG decodes faster at a reduced size
+    if size is None:
+        raise FrameError("not a JPEG or PNG image")
+    if buf[:2] == b"\xff\xd8" and b"\xff\xd9" not in buf[-64:]:
+        raise FrameError("JPEG data is cut short (no end-of-image marker)")
+    flag = _REDUCED.get((reduce, grey)) if reduce > 1 else None
+    if flag is None:
+        flag = cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR
+    out = cv2.imdecode(arr, flag)
+    if out is None:
+        raise FrameError("the image data does not decode")
+    return DecodedFrame(np.asarray(out, np.uint8), size[0], size[1])
+
+
+def _decode_raw(img: ImageMessage, grey: bool) -> DecodedFrame:
+    enc = img.encoding.lower()
+    w, h = img.width, img.height
+    if enc in ("rgb8", "bgr8"):
+        ch, bpc = 3, 1
+    elif enc in ("rgba8", "bgra8"):
+        ch, bpc = 4, 1
+    elif enc in ("mono8", "8uc1") or enc in BAYER_TO_BGR:
+        ch, bpc = 1, 1
+    elif enc == "mono16":
+        ch, bpc = 1, 2
+    elif enc in ("yuv422", "uyvy", "yuyv", "yuv422_yuy2"):
+        ch, bpc = 2, 1
+    else:
+        raise EncodingError(f"raw image encoding {img.encoding!r} is not supported")
+    row = w * ch * bpc
+    step = img.step or row
+    data = img.data if isinstance(img.data, np.ndarray) else np.frombuffer(img.data, np.uint8)
+    if w <= 0 or h <= 0 or step < row or data.size < step * (h - 1) + row:
+        raise FrameError(f"image data ({data.size} bytes) does not fit {w}x{h} {enc} with step {step}")
+    rows = np.lib.stride_tricks.as_strided(data, shape=(h, row), strides=(step, 1))
+    if bpc == 2:
+        px = rows.view(">u2" if img.bigendian else "<u2").reshape(h, w)
+        out = np.asarray(px >> 8, np.uint8)
+    else:
+        out = np.ascontiguousarray(rows).reshape((h, w, ch) if ch > 1 else (h, w))
+    if enc in BAYER_TO_BGR:
+        out = np.asarray(cv2.cvtColor(out, BAYER_TO_BGR[enc]), np.uint8)
+    elif ch == 2:
+        code = cv2.COLOR_YUV2BGR_UYVY if enc in ("yuv422", "uyvy") else cv2.COLOR_YUV2BGR_YUY2
+        out = np.asarray(cv2.cvtColor(out, code), np.uint8)
+    elif ch == 3 or ch == 4:
+        if grey:
+            code = {"rgb8": cv2.COLOR_RGB2GRAY, "bgr8": cv2.COLOR_BGR2GRAY, "rgba8": cv2.COLOR_RGBA2GRAY}.get(
+                enc, cv2.COLOR_BGRA2GRAY
+            )
+            return DecodedFrame(np.asarray(cv2.cvtColor(out, code), np.uint8), w, h)
+        code2 = {"rgb8": cv2.COLOR_RGB2BGR, "rgba8": cv2.COLOR_RGBA2BGR, "bgra8": cv2.COLOR_BGRA2BGR}.get(enc)
+        if code2 is not None:
+            out = np.asarray(cv2.cvtColor(out, code2), np.uint8)
+    if grey and out.ndim == 3:
+        out = np.asarray(cv2.cvtColor(out, cv2.COLOR_BGR2GRAY), np.uint8)
+    return DecodedFrame(out, w, h)
+
+
+def decode_image(img: ImageMessage, *, grey: bool = True, reduce: int = 1) -> DecodedFrame:
+    """Decode an image message.
+
+    Args:
+        img: The message's image parts (from :func:`image_message`).
+        grey: Decode to grey (all that camera-motion estimation needs) instead of BGR.
+        reduce: For JPEGs, decode at 1/reduce of the size (1, 2, 4 or 8); the returned width and height
+            are still the full ones.
+
+    Raises:
+        EncodingError: The encoding is not one this tool decodes (a depth image, say).
+        FrameError: The data is corrupt or does not match the header.
+    """
+    kind = image_kind(img.encoding, img.compressed)
+    if kind == DEPTH:
+        raise EncodingError(f"{img.encoding!r} is a depth image; pick a colour image topic")
+    if kind is None:
+        raise EncodingError(
+            f"image {'format' if img.compressed else 'encoding'} {img.encoding!r} is not supported"
+        )
+    if img.compressed:
+        return _decode_compressed(img, grey, reduce)
+    return _decode_raw(img, grey)

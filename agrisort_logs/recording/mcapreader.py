@@ -1,0 +1,401 @@
+"""One MCAP file, read through its summary when intact, scanned from the start when not.
+
+An intact file (valid footer, summary CRC, chunk indexes that point at chunks) is read chunk by chunk through
+its index, merging chunks that overlap in time so that messages come in log-time order. A file cut off
+mid-write, or with a damaged summary, is first scanned (channels and counts, no message kept), then streamed
+in file order through a small reordering window. A damaged chunk (bad CRC, undecompressable) is skipped and
+reported; a chunk cut off by the end of the file gives up the messages it holds whole.
+"""
+
+from __future__ import annotations
+
+import heapq
+import io
+import struct
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+
+from mcap.records import Channel, ChunkIndex, Header, Metadata, Schema, Statistics
+
+from agrisort_logs.errors import RecordingError
+from agrisort_logs.recording.mcaprecords import (
+    FOOTER_LEN,
+    MAGIC,
+    MAX_CHUNK,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    BadRecordError,
+    attachment_record,
+    chunk_record,
+    decompress_chunk,
+    inner_records,
+    message_record,
+    parse_record,
+    plausible_opcode,
+)
+from agrisort_logs.recording.model import Attachment, Damage, RawMessage, in_time_order, open_checked
+
+__all__ = ["McapFileReader"]
+
+
+class McapFileReader:
+    """One MCAP file: its summary (when intact) or a first scan of it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fh, self.size = open_checked(path, MAGIC, "an MCAP file (bad magic)")
+        self.profile = ""
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.counts: dict[int, int] = {}
+        self.time_range: tuple[int, int] | None = None
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.attachment_offsets: list[int] = []
+        self.metadata_offsets: list[int] = []
+        self.damage: list[Damage] = []
+        self.indexed = False
+        self.footer_ok = False
+        self.has_summary = False
+        self.bad_chunks: set[int] = set()
+        try:
+            self._read_header()
+            try:
+                self.indexed = self._read_summary()
+            except BadRecordError:
+                self.indexed = False
+            if not self.indexed:
+                self.schemas, self.channels, self.counts = {}, {}, {}
+                self.attachment_offsets, self.metadata_offsets = [], []
+                self.chunk_indexes, self.bad_chunks = [], set()
+                self._prescan()
+        except OSError as err:
+            self.fh.close()
+            raise RecordingError(f"{path}: read error ({err.strerror}); check the disk and the file") from err
+        except RecordingError:
+            self.fh.close()
+            raise
+
+    # -- reading the index -------------------------------------------------
+    def _read_header(self) -> None:
+        head = self.fh.read(9)
+        if len(head) < 9:
+            raise RecordingError(
+                f"{self.path}: file ends before its MCAP header; the recording is empty or cut off"
+            )
+        opcode, length = struct.unpack("<BQ", head)
+        if opcode != OP_HEADER or length > self.size - 17:
+            raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read")
+        body = self.fh.read(length)
+        try:
+            header = parse_record(Header, body)
+            # profile and library are the whole record: a damaged length would misplace the data section
+            profile_len = struct.unpack_from("<I", body, 0)[0]
+            (library_len,) = struct.unpack_from("<I", body, 4 + profile_len)
+            if 8 + profile_len + library_len != length:
+                raise BadRecordError("header fields do not fill the header record")
+        except (BadRecordError, struct.error) as err:
+            raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read") from err
+        self.profile = str(getattr(header, "profile", ""))
+        self.data_start = 8 + 9 + length
+
+    def _read_summary(self) -> bool:
+        if self.size < 8 + 9 + FOOTER_LEN + 8:
+            return False
+        self.fh.seek(self.size - 8)
+        if self.fh.read(8) != MAGIC:
+            return False
+        self.fh.seek(self.size - 8 - FOOTER_LEN)
+        foot = self.fh.read(FOOTER_LEN)
+        opcode, length, summary_start, _offsets_start, summary_crc = struct.unpack("<BQQQI", foot)
+        if opcode != OP_FOOTER or length != 20:
+            return False
+        self.footer_ok = True
+        if summary_start == 0:
+            return False
+        self.has_summary = True
+        footer_at = self.size - 8 - FOOTER_LEN
+        if not self.data_start <= summary_start <= footer_at:
+            return False
+        self.fh.seek(summary_start)
+        summary = self.fh.read(footer_at - summary_start)
+        if summary_crc != 0 and zlib.crc32(foot[:-4], zlib.crc32(summary)) != summary_crc:
+            return False
+        stats: Statistics | None = None
+        for opcode, body in inner_records(summary, partial=False):
+            data = bytes(body)
+            if opcode == OP_SCHEMA:
+                schema = parse_record(Schema, data)
+                self.schemas[schema.id] = schema
+            elif opcode == OP_CHANNEL:
+                channel = parse_record(Channel, data)
+                self.channels[channel.id] = channel
+            elif opcode == OP_CHUNK_INDEX:
+                self.chunk_indexes.append(parse_record(ChunkIndex, data))
+            elif opcode == OP_STATISTICS:
+                stats = parse_record(Statistics, data)
+            elif opcode in (OP_ATTACHMENT_INDEX, OP_METADATA_INDEX):
+                (offset,) = struct.unpack_from("<Q", data, 0)
+                (self.attachment_offsets if opcode == OP_ATTACHMENT_INDEX else self.metadata_offsets).append(
+                    offset
+                )
+        if not self.chunk_indexes or not self.channels:
+            return False  # unchunked or channel-less: stream it
+        for ci in self.chunk_indexes:
+            if not self.data_start <= ci.chunk_start_offset < summary_start:
+                return False
+            self.fh.seek(ci.chunk_start_offset)
+            head = self.fh.read(9)
+            if (
+                len(head) < 9
+                or head[0] != OP_CHUNK
+                or struct.unpack_from("<Q", head, 1)[0] + 9 != ci.chunk_length
+            ):
+                if summary_crc == 0:
+                    return False  # an unverified index that does not fit the file: stream it instead
+                # the summary's CRC holds, so the chunk is what is damaged
+                self.bad_chunks.add(ci.chunk_start_offset)
+        if stats is not None:
+            self.counts = dict(stats.channel_message_counts)
+            if stats.message_count:
+                self.time_range = (stats.message_start_time, stats.message_end_time)
+        if self.time_range is None:
+            self.time_range = (
+                min(ci.message_start_time for ci in self.chunk_indexes),
+                max(ci.message_end_time for ci in self.chunk_indexes),
+            )
+        return True
+
+    # -- streaming ---------------------------------------------------------
+    def _note(self, offset: int, reason: str, truncated: bool) -> None:
+        if all(d.offset != offset for d in self.damage):
+            self.damage.append(Damage(offset, reason, truncated))
+
+    def _chunk_records(self, offset: int, body: bytes, partial: bool) -> Iterator[tuple[int, memoryview]]:
+        """The records of one chunk; a damaged chunk is noted and gives none."""
+        try:
+            head = chunk_record(body, partial)
+            data = decompress_chunk(head, partial)
+            records = list(inner_records(data, partial))
+        except BadRecordError as err:
+            self._note(offset, f"chunk at byte {offset} skipped: {err}", partial)
+            return
+        yield from records
+
+    def _walk(self) -> Iterator[tuple[int, int, memoryview]]:
+        """(offset, opcode, body) of every record of the data section in file order, chunks opened."""
+        fh, pos = self.fh, self.data_start
+        fh.seek(pos)
+        while True:
+            head = fh.read(9)
+            if len(head) == 0:
+                self._note(pos, f"file ends at byte {pos} without a summary (cut off mid-write)", True)
+                return
+            if len(head) < 9:
+                self._note(pos, f"file ends inside a record header at byte {pos} (cut off mid-write)", True)
+                return
+            opcode, length = struct.unpack("<BQ", head)
+            if not plausible_opcode(opcode):
+                self._note(
+                    pos, f"unknown record kind 0x{opcode:02x} at byte {pos}; reading stopped there", True
+                )
+                return
+            remaining = self.size - pos - 9
+            if length > remaining or (opcode == OP_CHUNK and length > MAX_CHUNK):
+                if opcode == OP_CHUNK and length <= MAX_CHUNK and not self.footer_ok:
+                    # a file cut off mid-write: keep the whole records of its last chunk
+                    body = fh.read(remaining)
+                    n = 0
+                    for inner_op, inner in self._chunk_records(pos, body, partial=True):
+                        n += 1
+                        yield pos, inner_op, inner
+                    self._note(
+                        pos,
+                        f"file ends inside the chunk at byte {pos}; its {n} whole records were kept",
+                        True,
+                    )
+                else:
+                    self._note(
+                        pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True
+                    )
+                return
+            if opcode in (OP_DATA_END, OP_FOOTER):
+                if length != (4 if opcode == OP_DATA_END else 20):
+                    self._note(pos, f"damaged record at byte {pos}; reading stopped there", True)
+                return
+            if opcode in (OP_ATTACHMENT,):
+                fh.seek(length, io.SEEK_CUR)
+                after = fh.read(9)
+                fh.seek(-len(after), io.SEEK_CUR)
+                next_at = pos + 9 + length
+                if len(after) == 9 and (
+                    not plausible_opcode(after[0])
+                    or struct.unpack_from("<Q", after, 1)[0] > self.size - next_at - 9
+                ):
+                    # the record does not end where the next one starts: its length is damaged
+                    self._note(pos, f"damaged attachment record at byte {pos}; reading stopped there", True)
+                    return
+                yield pos, opcode, memoryview(b"")
+            else:
+                data = fh.read(length)
+                if opcode == OP_CHUNK:
+                    for inner_op, inner in self._chunk_records(pos, data, partial=False):
+                        yield pos, inner_op, inner
+                else:
+                    yield pos, opcode, memoryview(data)
+            pos += 9 + length
+
+    def _prescan(self) -> None:
+        if not self.footer_ok:
+            self._note(
+                self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True
+            )
+        elif self.has_summary:
+            # a summary that fails its CRC or does not fit the file: the file is damaged somewhere
+            self._note(
+                self.size,
+                "the summary section is damaged or does not fit the file; read from the start",
+                False,
+            )
+        first, last = None, None
+        orphans = 0
+        for offset, opcode, body in self._walk():
+            try:
+                if opcode == OP_SCHEMA:
+                    schema = parse_record(Schema, bytes(body))
+                    self.schemas.setdefault(schema.id, schema)
+                elif opcode == OP_CHANNEL:
+                    channel = parse_record(Channel, bytes(body))
+                    self.channels.setdefault(channel.id, channel)
+                elif opcode == OP_MESSAGE:
+                    channel_id, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
+                    if channel_id in self.channels:
+                        self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
+                        first = log_time if first is None else min(first, log_time)
+                        last = log_time if last is None else max(last, log_time)
+                    else:
+                        orphans += 1
+                elif opcode == OP_ATTACHMENT:
+                    self.attachment_offsets.append(offset)
+                elif opcode == OP_METADATA:
+                    self.metadata_offsets.append(offset)
+            except (BadRecordError, struct.error):
+                self._note(offset, f"damaged record at byte {offset} skipped", False)
+        if orphans:
+            self._note(-3, f"{orphans} messages skipped: their channel record is missing or damaged", False)
+        if first is not None and last is not None:
+            self.time_range = (first, last)
+
+    def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """(log_time, channel_id, sequence, publish_time, data) in log-time order."""
+        if self.indexed:
+            return self._indexed_messages(channel_ids)
+        return (
+            (m.log_time, m.topic_id, m.sequence, m.publish_time, m.data)
+            for m in in_time_order(self._file_order(channel_ids))
+        )
+
+    def _file_order(self, channel_ids: set[int] | None) -> Iterator[RawMessage]:
+        """The messages as the file holds them (topic_id is the channel id here)."""
+        for offset, opcode, body in self._walk():
+            if opcode != OP_MESSAGE:
+                continue
+            try:
+                channel_id, seq, log_time, pub, data = message_record(body)
+            except BadRecordError:
+                self._note(offset, f"damaged message record at byte {offset} skipped", False)
+                continue
+            if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
+                continue
+            yield RawMessage(channel_id, log_time, pub, seq, data)
+
+    def _indexed_messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
+        pending = sorted(self.chunk_indexes, key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
+        if channel_ids is not None:
+            pending = [
+                ci
+                for ci in pending
+                if not ci.message_index_offsets or channel_ids & set(ci.message_index_offsets)
+            ]
+        heap: list[tuple[int, int, int, int, int, int, bytes]] = []
+        i = 0
+        while i < len(pending) or heap:
+            while i < len(pending) and (not heap or pending[i].message_start_time <= heap[0][0]):
+                ci = pending[i]
+                i += 1
+                if ci.chunk_start_offset in self.bad_chunks:
+                    off = ci.chunk_start_offset
+                    self._note(
+                        off, f"chunk at byte {off} skipped: its record header does not match the index", False
+                    )
+                    continue
+                self.fh.seek(ci.chunk_start_offset + 9)
+                body = self.fh.read(ci.chunk_length - 9)
+                for k, (opcode, rec) in enumerate(
+                    self._chunk_records(ci.chunk_start_offset, body, partial=False)
+                ):
+                    if opcode != OP_MESSAGE:
+                        continue
+                    try:
+                        channel_id, seq, log_time, pub, data = message_record(rec)
+                    except BadRecordError:
+                        continue
+                    if channel_id not in self.channels or (
+                        channel_ids is not None and channel_id not in channel_ids
+                    ):
+                        continue
+                    heapq.heappush(heap, (log_time, ci.chunk_start_offset, k, channel_id, seq, pub, data))
+            if heap:
+                t, _, _, c, s, p, d = heapq.heappop(heap)
+                yield t, c, s, p, d
+
+    def _record_at(self, offset: int, opcode: int) -> bytes | None:
+        """The body of the record of kind ``opcode`` at ``offset``, or None when none is there whole."""
+        if not self.data_start <= offset < self.size - 9:
+            self._note(
+                offset, f"an index points at byte {offset}, outside the data; that record is skipped", False
+            )
+            return None
+        self.fh.seek(offset)
+        head = self.fh.read(9)
+        if len(head) < 9 or head[0] != opcode:
+            return None
+        length = struct.unpack_from("<Q", head, 1)[0]
+        if length > self.size - offset - 9:
+            return None
+        return self.fh.read(length)
+
+    def read_attachment(self, offset: int) -> Attachment | None:
+        """The attachment at ``offset``, or None (noted as damage) when it is damaged."""
+        body = self._record_at(offset, OP_ATTACHMENT)
+        if body is None:
+            return None
+        try:
+            rec = attachment_record(body)
+        except BadRecordError:
+            self._note(offset, f"damaged attachment at byte {offset} skipped", False)
+            return None
+        return Attachment(rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data)
+
+    def read_metadata(self, offset: int) -> tuple[str, dict[str, str]] | None:
+        """The metadata record at ``offset`` as (name, map), or None (noted as damage) when damaged."""
+        body = self._record_at(offset, OP_METADATA)
+        if body is None:
+            return None
+        try:
+            rec = parse_record(Metadata, body)
+        except BadRecordError:
+            self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
+            return None
+        return str(rec.name), dict(rec.metadata)

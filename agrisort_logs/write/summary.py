@@ -1,0 +1,69 @@
+"""``summary.json``: what a ``process`` run read, tracked and wrote, per recording and per camera."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agrisort_logs.errors import OutputError
+from agrisort_logs.files import atomic_path
+
+__all__ = ["CameraSummary", "ProcessSummary", "write_summary"]
+
+
+@dataclass
+class CameraSummary:
+    """What happened to one image topic."""
+
+    image_topic: str
+    msgtype: str
+    detections_source: str
+    annotations_topic: str
+    tracks_topic: str
+    width: int = 0
+    height: int = 0
+    frames_read: int = 0
+    frames_decoded: int = 0
+    frames_skipped: int = 0
+    skipped: list[dict[str, Any]] = field(default_factory=list)
+    frames_without_detections: int = 0
+    detections: int = 0
+    tracks: int = 0
+    track_rows: int = 0
+    motion_failures: int = 0
+
+
+@dataclass
+class ProcessSummary:
+    """The run, as written to summary.json."""
+
+    recording: str
+    kind: str
+    software_version: str
+    outputs: dict[str, str]
+    cameras: list[CameraSummary]
+    messages_read: int = 0
+    messages_written: int = 0
+    truncated: bool = False
+    damage: list[str] = field(default_factory=list)
+    tracker: dict[str, Any] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        """The summary as indented JSON."""
+        return json.dumps(asdict(self), indent=2, sort_keys=False)
+
+
+def write_summary(path: Path, summary: ProcessSummary) -> None:
+    """Write ``summary.json`` whole or not at all.
+
+    Raises:
+        OutputError: The file cannot be written.
+    """
+    try:
+        with atomic_path(path) as tmp:
+            tmp.write_text(summary.to_json() + "\n", encoding="utf-8")
+    except OSError as err:
+        raise OutputError(f"{path}: cannot write ({err.strerror})") from err
