@@ -10,11 +10,9 @@ there whole or not at all.
 from __future__ import annotations
 
 import heapq
-import os
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -28,9 +26,16 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
-from agrisort_logs.rosmsgs import DETECTIONS_TYPE, encode_detections, make_typestore
+from agrisort_logs.rosmsgs import DETECTIONS_TYPE, make_typestore
 from agrisort_logs.write import BagWriter, McapWriter, RecordingWriter, Rosbag2Writer
 from converters.errors import ConversionError
+from converters.messages import (
+    COMPRESSED_IMAGE_TYPE,
+    IMAGE_KINDS,
+    RAW_IMAGE_TYPE,
+    FrameMessages,
+    SourceFrame,
+)
 
 __all__ = [
     "COMPRESSED_IMAGE_TYPE",
@@ -47,19 +52,8 @@ __all__ = [
 FORMATS = ("mcap", "ros2-mcap", "ros2-db3", "ros1")
 """Output formats: a bare ROS 2 MCAP file, ROS 2 bag folders (mcap or sqlite3 storage), a ROS 1 bag."""
 
-IMAGE_KINDS = ("jpeg", "png", "rgb8", "bgr8", "mono8", "rgb8-padded")
-"""Image encodings: compressed (jpeg, png) or raw (rgb8, bgr8, mono8; rgb8-padded has a padded step)."""
-
-COMPRESSED_IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
-RAW_IMAGE_TYPE = "sensor_msgs/msg/Image"
 DEFAULT_START_NS = 1_700_000_000_000_000_000
 """Header stamp of frame 0 unless told otherwise (2023-11-14T22:13:20Z)."""
-
-ROW_PADDING = 64
-"""Bytes of padding at the end of each row for the ``rgb8-padded`` kind."""
-
-JPEG_QUALITY = 95
-"""Quality of JPEGs this module encodes (frames given as arrays, or non-JPEG files)."""
 
 _COMPRESSIONS = {
     "mcap": ("zstd", "lz4"),
@@ -78,8 +72,6 @@ _WRITE_ERRORS = (
     TypesysError,
     cv2.error,
 )
-_RAW_CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1, "rgb8-padded": 3}
-
 Frame = tuple[int, NDArray[np.uint8], NDArray[np.float64], NDArray[np.float64]]
 """0-based frame index, BGR image (H, W, 3), boxes (N, 4) [x1, y1, x2, y2] in pixels, scores (N,)."""
 
@@ -127,51 +119,19 @@ def default_image_topic(image: str) -> str:
     return "/camera/color/image_raw/compressed" if image in ("jpeg", "png") else "/camera/color/image_raw"
 
 
-@dataclass
-class _Frame:
-    """One frame to write: an image file, or a BGR array, with its detections."""
-
-    index: int
-    path: Path | None
-    array: NDArray[np.uint8] | None
-    boxes: NDArray[np.float64]
-    scores: NDArray[np.float64]
-
-    def bgr(self) -> NDArray[np.uint8]:
-        if self.array is not None:
-            return self.array
-        assert self.path is not None
-        img = cv2.imread(str(self.path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise ConversionError(f"{self.path}: cannot read or decode the image")
-        return np.asarray(img, dtype=np.uint8)
-
-    def encoded(self, ext: str) -> bytes:
-        """The image as a compressed file: the file's own bytes when it already is one of this type."""
-        if self.path is not None and self.path.suffix.lower() in _SUFFIXES[ext]:
-            try:
-                return self.path.read_bytes()
-            except OSError as err:
-                raise ConversionError(f"{self.path}: cannot read the image ({err})") from err
-        params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if ext == ".jpg" else []
-        ok, buf = cv2.imencode(ext, self.bgr(), params)
-        if not ok:
-            raise ConversionError(f"{self.path or f'frame {self.index}'}: cannot encode the image as {ext}")
-        return bytes(buf)
-
-
-_SUFFIXES = {".jpg": (".jpg", ".jpeg"), ".png": (".png",)}
-
-
 def _open_writer(
     target: Path, fmt: str, store: Typestore, chunk_size: int | None, compression: str | None
 ) -> RecordingWriter:
     """The writer of one format (the same writers as ``process``'s annotated output)."""
     if fmt == "mcap":
-        return McapWriter(target, profile="ros2", compression=compression or "", chunk_size=chunk_size or 1 << 20)
+        return McapWriter(
+            target, profile="ros2", compression=compression or "", chunk_size=chunk_size or 1 << 20
+        )
     if fmt == "ros1":
         return BagWriter(target, compression=compression or "", chunk_threshold=chunk_size, callerid=None)
-    return Rosbag2Writer(target, storage="mcap" if fmt == "ros2-mcap" else "sqlite3", compression=compression or "")
+    return Rosbag2Writer(
+        target, storage="mcap" if fmt == "ros2-mcap" else "sqlite3", compression=compression or ""
+    )
 
 
 def _validate(
@@ -216,96 +176,8 @@ def _size(path: Path) -> int:
     return path.stat().st_size
 
 
-class _Messages:
-    """Builds the serialised messages of one recording."""
-
-    def __init__(self, store: Typestore, ros_version: int, image: str, frame_id: str) -> None:
-        self.store = store
-        self.ros_version = ros_version
-        self.image = image
-        self.frame_id = frame_id
-        types = store.types
-        self._header = types["std_msgs/msg/Header"]
-        self._time = types["builtin_interfaces/msg/Time"]
-        self._compressed = types[COMPRESSED_IMAGE_TYPE]
-        self._raw = types[RAW_IMAGE_TYPE]
-        self._serialize: Callable[[object, str], memoryview] = (
-            store.serialize_ros1 if ros_version == 1 else store.serialize_cdr
-        )
-        self.width = 0
-        self.height = 0
-
-    @property
-    def image_type(self) -> str:
-        return COMPRESSED_IMAGE_TYPE if self.image in ("jpeg", "png") else RAW_IMAGE_TYPE
-
-    def _header_of(self, stamp_ns: int, seq: int) -> Any:
-        stamp = self._time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-        if self.ros_version == 1:
-            return self._header(seq=seq, stamp=stamp, frame_id=self.frame_id)
-        return self._header(stamp=stamp, frame_id=self.frame_id)
-
-    def _note_size(self, frame: _Frame, w: int, h: int) -> None:
-        if self.width and (w, h) != (self.width, self.height):
-            raise ConversionError(
-                f"{frame.path or f'frame {frame.index}'}: image is {w}x{h}, "
-                f"the recording's first frame was {self.width}x{self.height}"
-            )
-        self.width, self.height = w, h
-
-    def image_message(self, frame: _Frame, stamp_ns: int) -> bytes:
-        header = self._header_of(stamp_ns, frame.index)
-        if self.image in ("jpeg", "png"):
-            if frame.array is not None:
-                self._note_size(frame, frame.array.shape[1], frame.array.shape[0])
-            payload = frame.encoded(".jpg" if self.image == "jpeg" else ".png")
-            msg = self._compressed(
-                header=header, format=self.image, data=np.frombuffer(payload, dtype=np.uint8)
-            )
-            return bytes(self._serialize(msg, COMPRESSED_IMAGE_TYPE))
-        bgr = frame.bgr()
-        if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
-            raise ConversionError(
-                f"{frame.path or f'frame {frame.index}'}: expected a BGR uint8 (H, W, 3) image, "
-                f"got {bgr.dtype} {bgr.shape}"
-            )
-        h, w = bgr.shape[:2]
-        self._note_size(frame, w, h)
-        if self.image == "mono8":
-            pixels: NDArray[np.uint8] = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
-        elif self.image == "bgr8":
-            pixels = bgr
-        else:
-            pixels = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
-        step = w * _RAW_CHANNELS[self.image]
-        if self.image == "rgb8-padded":
-            rows = np.zeros((h, step + ROW_PADDING), dtype=np.uint8)
-            rows[:, :step] = pixels.reshape(h, step)
-            pixels, step = rows, step + ROW_PADDING
-        msg = self._raw(
-            header=header,
-            height=h,
-            width=w,
-            encoding="rgb8" if self.image == "rgb8-padded" else self.image,
-            is_bigendian=0,
-            step=step,
-            data=np.ascontiguousarray(pixels).reshape(-1),
-        )
-        return bytes(self._serialize(msg, RAW_IMAGE_TYPE))
-
-    def detections_message(self, frame: _Frame, stamp_ns: int) -> bytes:
-        return encode_detections(
-            self.store,
-            self.ros_version,
-            stamp_ns,
-            self.frame_id,
-            frame.boxes,
-            frame.scores,
-        )
-
-
 def _write(
-    frames: Iterator[_Frame],
+    frames: Iterator[SourceFrame],
     out: Path,
     *,
     fps: float,
@@ -330,7 +202,7 @@ def _write(
     _check_out(out, fmt)
     ros_version = 1 if fmt == "ros1" else 2
     store = make_typestore(ros_version)
-    messages = _Messages(store, ros_version, image, frame_id)
+    messages = FrameMessages(store, ros_version, image, frame_id)
     dropped = set(drop_frames)
     try:
         sink = _open_writer(out, fmt, store, chunk_size, compression)
@@ -441,7 +313,7 @@ def write_frames_recording(
         ConversionError: A bad option, a bad frame, or the recording cannot be written.
     """
     gen = (
-        _Frame(
+        SourceFrame(
             int(k),
             None,
             np.asarray(bgr),
@@ -532,10 +404,10 @@ def sequence_to_recording(
             raise ConversionError(f"{p}: image not found ({len(paths)} frames per seqinfo.ini)")
     empty = FrameDetections.empty()
 
-    def gen() -> Iterator[_Frame]:
+    def gen() -> Iterator[SourceFrame]:
         for k, path in enumerate(paths):
             d = dets.get(k + 1, empty)
-            yield _Frame(k, path, None, d.boxes, d.scores)
+            yield SourceFrame(k, path, None, d.boxes, d.scores)
 
     return _write(
         gen(),

@@ -7,7 +7,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agrisort_logs.cli.common import USER_ERRORS, config_from, pairs, print_error, show_progress, tracking_flags
+from agrisort_logs.cli.common import (
+    USER_ERRORS,
+    config_from,
+    pairs,
+    print_error,
+    show_progress,
+    tracking_flags,
+)
 from agrisort_logs.errors import UsageError
 
 __all__ = ["register"]

@@ -4,7 +4,7 @@ Every source has the same small interface (:class:`DetectionSource`): frames go 
 come out in order once their detections are settled.
 """
 
-from agrisort_logs.detect.base import DetectionKind, DetectionSource, Detections, Frame
+from agrisort_logs.detect.base import DetectionKind, Detections, DetectionSource, Frame
 from agrisort_logs.detect.motfile import FileDetections
 from agrisort_logs.detect.topic import TopicDetections
 

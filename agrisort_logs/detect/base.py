@@ -98,7 +98,7 @@ class DetectionSource(ABC):
         self.pending_bytes += len(frame.image.data)
 
     def push_detections(self, stamp_ns: int, detections: Detections) -> None:  # noqa: B027
-        """Take one detections message, stamped with its image's stamp (sources without messages ignore it)."""
+        """Take one detections message, keyed by its image's stamp (a file source ignores it)."""
 
     def _pop(self) -> Frame:
         frame = self.pending.popleft()

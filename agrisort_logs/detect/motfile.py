@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agrisort_logs.detect.base import DetectionKind, DetectionSource, Detections, Frame
+from agrisort_logs.detect.base import DetectionKind, Detections, DetectionSource, Frame
 from agrisort_logs.mot import read_detections
 
 __all__ = ["FileDetections"]

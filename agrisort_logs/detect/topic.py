@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from agrisort_logs.detect.base import DetectionKind, DetectionSource, Detections, Frame
+from agrisort_logs.detect.base import DetectionKind, Detections, DetectionSource, Frame
 
 __all__ = ["TopicDetections"]
 

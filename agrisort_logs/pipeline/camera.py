@@ -32,7 +32,9 @@ class Camera:
         work_width: Width JPEGs may be decoded down to (0: full size).
     """
 
-    def __init__(self, info: TopicInfo, source: DetectionSource, config: TrackerConfig, work_width: int) -> None:
+    def __init__(
+        self, info: TopicInfo, source: DetectionSource, config: TrackerConfig, work_width: int
+    ) -> None:
         self.info = info
         self.source = source
         self.tracker = AgriSORT(config)

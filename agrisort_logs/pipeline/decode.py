@@ -45,7 +45,7 @@ def _decode_timed(img: ImageMessage, work_width: int) -> _Result:
 
 
 class DecodeQueue:
-    """Frames decoded ahead on ``workers`` threads (0: on the caller's thread), at most ``workers + 1`` at once.
+    """Frames decoded ahead on ``workers`` threads (0: on the caller's thread), ``workers + 1`` at most.
 
     Args:
         workers: Decoding threads.
@@ -63,7 +63,9 @@ class DecodeQueue:
     def submit(self, cam: Camera, frames: list[Frame]) -> None:
         """Queue frames for decoding; hands on the oldest ones while too many are in flight."""
         for f in frames:
-            fut = self._pool.submit(_decode_timed, f.image, cam.work_width) if self._pool is not None else None
+            fut = (
+                self._pool.submit(_decode_timed, f.image, cam.work_width) if self._pool is not None else None
+            )
             self._inflight.append((cam, f, fut))
             while len(self._inflight) > self._depth:
                 self._finish_one()

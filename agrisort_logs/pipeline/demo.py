@@ -197,7 +197,9 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
     from converters.tables import tracks_to_mot
 
     seq = render_demo(out / "sequences")
-    recording = sequence_to_recording(seq, out / "recordings" / "demo_row.mcap", detections_latency_ns=20_000_000)
+    recording = sequence_to_recording(
+        seq, out / "recordings" / "demo_row.mcap", detections_latency_ns=20_000_000
+    )
     print(
         f"demo recording: {recording.path} ({recording.frames} frames {recording.width}x{recording.height}, "
         f"topics {recording.image_topic} and {recording.detections_topic})",

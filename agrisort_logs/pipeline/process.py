@@ -107,7 +107,9 @@ class _Run:
         """Read every message once: copy it, route images and detections, track what is settled."""
         rec, tm = self.rec, self.timings
         queue = DecodeQueue(self.opts.decode_workers, self._track, tm)
-        bar = _progress(self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), recording_stem(rec.path))
+        bar = _progress(
+            self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), recording_stem(rec.path)
+        )
         try:
             t_read = time.perf_counter()
             for msg in rec.messages():
@@ -201,7 +203,9 @@ def _progress(enabled: bool, total: int, name: str) -> Any:
     return tqdm(total=total or None, unit="msg", desc=name, leave=False)
 
 
-def process_recording(path: str | Path, out: str | Path, options: ProcessOptions | None = None) -> ProcessSummary:
+def process_recording(
+    path: str | Path, out: str | Path, options: ProcessOptions | None = None
+) -> ProcessSummary:
     """Track every chosen camera of a recording and write the outputs under ``out/<recording stem>/``.
 
     Args:

@@ -4,7 +4,13 @@ from agrisort_logs.write.annotated import AnnotatedWriter, BagWriter, McapWriter
 from agrisort_logs.write.outputs import CameraTopics, RunOutputs
 from agrisort_logs.write.rosbag2 import Rosbag2Writer
 from agrisort_logs.write.summary import CameraSummary, ProcessSummary, write_summary
-from agrisort_logs.write.tables import DETECTIONS_SCHEMA, MOTION_SCHEMA, TRACKS_SCHEMA, TableWriter, TrackTables
+from agrisort_logs.write.tables import (
+    DETECTIONS_SCHEMA,
+    MOTION_SCHEMA,
+    TRACKS_SCHEMA,
+    TableWriter,
+    TrackTables,
+)
 
 __all__ = [
     "DETECTIONS_SCHEMA",

@@ -87,10 +87,10 @@ class AnnotatedWriter(RecordingWriter):
     def copy(self, msg: RawMessage) -> None:
         """Copy one input message as it is."""
 
-    def add_attachment(self, att: Attachment) -> None:  # noqa: B027 - bags have no attachments
+    def add_attachment(self, att: Attachment) -> None:
         """Copy an attachment (MCAP only)."""
 
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:  # noqa: B027
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Copy a metadata record (MCAP only)."""
 
 

@@ -45,7 +45,9 @@ def _annotated_writer(rec: Recording, out_dir: Path) -> AnnotatedWriter:
     compression = rec.chunk_compression
     profile = "ros1" if rec.ros_version == 1 else "ros2"
     return McapWriter(
-        out_dir / "annotated.mcap", profile=profile, compression="zstd" if compression is None else compression
+        out_dir / "annotated.mcap",
+        profile=profile,
+        compression="zstd" if compression is None else compression,
     )
 
 
@@ -117,7 +119,9 @@ class RunOutputs:
         self.writer.write(
             cam.annotations_id,
             log_time,
-            encode_annotations(self.store, version, stamp_ns, tracks.boxes, ids, tracks.coasting, tracks.scores),
+            encode_annotations(
+                self.store, version, stamp_ns, tracks.boxes, ids, tracks.coasting, tracks.scores
+            ),
         )
         self.writer.write(
             cam.tracks_id,

@@ -22,7 +22,14 @@ from agrisort_logs.files import temp_beside
 from tracker import Tracks
 from tracker.boxes import xyxy_to_xywh
 
-__all__ = ["DETECTIONS_SCHEMA", "MOTION_SCHEMA", "MOTION_TERMS", "TRACKS_SCHEMA", "TableWriter", "TrackTables"]
+__all__ = [
+    "DETECTIONS_SCHEMA",
+    "MOTION_SCHEMA",
+    "MOTION_TERMS",
+    "TRACKS_SCHEMA",
+    "TableWriter",
+    "TrackTables",
+]
 
 _BOX = [
     pa.field("x", pa.float32()),

@@ -19,10 +19,10 @@ from rosbags.rosbag2 import Reader as Reader2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from converters import ConversionError
+from converters.messages import ROW_PADDING
 from converters.recording import (
     DEFAULT_START_NS,
     FORMATS,
-    ROW_PADDING,
     RecordingInfo,
     sequence_to_recording,
     write_frames_recording,

@@ -72,7 +72,9 @@ def test_topic_pairing(events: list[tuple[str, int]], expected: list[list[tuple[
         else:
             final = True
         out = src.ready(final)
-        got.append([(f.index, float(f.detections.boxes[0, 0]) if len(f.detections.scores) else None) for f in out])
+        got.append(
+            [(f.index, float(f.detections.boxes[0, 0]) if len(f.detections.scores) else None) for f in out]
+        )
     assert got == expected
     handed = [i for step in got for i, _ in step]
     assert handed == sorted(handed)  # frame order never changes

@@ -54,7 +54,7 @@ def test_stages_by_hand_give_the_tracks_of_process(demo_seq: Path, tmp_path: Pat
 
     summary = process_recording(rec_path, tmp_path / "out", ProcessOptions(fast_decode=False))
     table = pq.read_table(summary.outputs["tracks"]).to_pydict()
-    current = [(f, i) for f, i, s in zip(table["frame_index"], table["track_id"], table["state"], strict=True)]
+    current = list(zip(table["frame_index"], table["track_id"], strict=True))
     assert tracker.track_count == summary.cameras[0].tracks > 0
     # process also writes each confirmed track's earlier (backfilled) boxes; the per-frame reports agree
     assert set(rows) <= set(current)
