@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.errors import DetectionFileError, SequenceError
 from agrisort_logs.files import write_atomic
+from tracker.boxes import xywh_to_xyxy
 
 __all__ = [
     "MOT_COLUMNS",
@@ -304,7 +305,7 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
         )
     order = np.argsort(frames, kind="stable")
     raw = raw[order]
-    boxes = np.concatenate([raw[:, 2:4], raw[:, 2:4] + raw[:, 4:6]], axis=1)
+    boxes = xywh_to_xyxy(raw[:, 2:6])
     out: dict[int, FrameDetections] = {}
     uniq, start = np.unique(raw[:, 0].astype(np.int64), return_index=True)
     ends = [*start[1:], len(raw)]

@@ -22,13 +22,12 @@ from rosbags.rosbag1 import WriterError as Rosbag1WriterError
 from rosbags.rosbag2 import WriterError as Rosbag2WriterError
 from rosbags.serde import SerdeError
 from rosbags.typesys.base import TypesysError
-from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
 from agrisort_logs.rosmsgs import DETECTIONS_TYPE, make_typestore
-from agrisort_logs.write import BagWriter, McapWriter, RecordingWriter, Rosbag2Writer
 from converters.errors import ConversionError
+from converters.formats import FORMATS, check_options, check_out, open_writer
 from converters.messages import (
     COMPRESSED_IMAGE_TYPE,
     IMAGE_KINDS,
@@ -49,18 +48,9 @@ __all__ = [
     "write_frames_recording",
 ]
 
-FORMATS = ("mcap", "ros2-mcap", "ros2-db3", "ros1")
-"""Output formats: a bare ROS 2 MCAP file, ROS 2 bag folders (mcap or sqlite3 storage), a ROS 1 bag."""
-
 DEFAULT_START_NS = 1_700_000_000_000_000_000
 """Header stamp of frame 0 unless told otherwise (2023-11-14T22:13:20Z)."""
 
-_COMPRESSIONS = {
-    "mcap": ("zstd", "lz4"),
-    "ros2-mcap": ("zstd",),
-    "ros2-db3": ("zstd",),
-    "ros1": ("bz2", "lz4"),
-}
 _WRITE_ERRORS = (
     OSError,
     ValueError,
@@ -119,57 +109,6 @@ def default_image_topic(image: str) -> str:
     return "/camera/color/image_raw/compressed" if image in ("jpeg", "png") else "/camera/color/image_raw"
 
 
-def _open_writer(
-    target: Path, fmt: str, store: Typestore, chunk_size: int | None, compression: str | None
-) -> RecordingWriter:
-    """The writer of one format (the same writers as ``process``'s annotated output)."""
-    if fmt == "mcap":
-        return McapWriter(
-            target, profile="ros2", compression=compression or "", chunk_size=chunk_size or 1 << 20
-        )
-    if fmt == "ros1":
-        return BagWriter(target, compression=compression or "", chunk_threshold=chunk_size, callerid=None)
-    return Rosbag2Writer(
-        target, storage="mcap" if fmt == "ros2-mcap" else "sqlite3", compression=compression or ""
-    )
-
-
-def _validate(
-    fmt: str,
-    image: str,
-    fps: float,
-    detections_latency_ns: int,
-    chunk_size: int | None,
-    compression: str | None,
-) -> None:
-    if fmt not in FORMATS:
-        raise ConversionError(f"unknown recording format {fmt!r}; choose one of {', '.join(FORMATS)}")
-    if image not in IMAGE_KINDS:
-        raise ConversionError(f"unknown image kind {image!r}; choose one of {', '.join(IMAGE_KINDS)}")
-    if not fps > 0:
-        raise ConversionError(f"the frame rate must be positive, got {fps}")
-    if detections_latency_ns < 0:
-        raise ConversionError(f"detections_latency_ns must be >= 0, got {detections_latency_ns}")
-    if chunk_size is not None and (fmt not in ("mcap", "ros1") or chunk_size <= 0):
-        raise ConversionError(
-            f"chunk_size must be a positive size and is for mcap and ros1 only (fmt {fmt!r})"
-        )
-    if compression is not None and compression not in _COMPRESSIONS[fmt]:
-        raise ConversionError(
-            f"compression {compression!r} is not available for {fmt}; "
-            f"choose None or one of {', '.join(_COMPRESSIONS[fmt])}"
-        )
-
-
-def _check_out(out: Path, fmt: str) -> None:
-    """Refuse to replace anything but a recording of the same kind."""
-    folder = fmt.startswith("ros2-")
-    if out.is_dir() and not (folder and (out / "metadata.yaml").is_file()):
-        raise ConversionError(f"{out}: exists and is a folder that is not a ROS 2 bag; not replacing it")
-    if out.exists() and not out.is_dir() and folder:
-        raise ConversionError(f"{out}: exists and is a file; a {fmt} recording is a folder")
-
-
 def _size(path: Path) -> int:
     if path.is_dir():
         return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
@@ -194,18 +133,18 @@ def _write(
     compression: str | None,
     size_hint: tuple[int, int] = (0, 0),
 ) -> RecordingInfo:
-    _validate(fmt, image, fps, detections_latency_ns, chunk_size, compression)
+    check_options(fmt, image, fps, detections_latency_ns, chunk_size, compression)
     topic = image_topic or default_image_topic(image)
     if topic == detections_topic:
         raise ConversionError(f"the image and detections topics must differ, both are {topic!r}")
     out = Path(out)
-    _check_out(out, fmt)
+    check_out(out, fmt)
     ros_version = 1 if fmt == "ros1" else 2
     store = make_typestore(ros_version)
     messages = FrameMessages(store, ros_version, image, frame_id)
     dropped = set(drop_frames)
     try:
-        sink = _open_writer(out, fmt, store, chunk_size, compression)
+        sink = open_writer(out, fmt, store, chunk_size, compression)
     except _WRITE_ERRORS as err:
         raise ConversionError(f"{out}: cannot start writing the recording ({err})") from err
     written = 0

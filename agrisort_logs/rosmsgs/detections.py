@@ -19,6 +19,7 @@ from rosbags.typesys.store import Typestore
 from agrisort_logs.errors import MessageError
 from agrisort_logs.rosmsgs.building import as_boxes, as_vector, new_message, serialize, time_message
 from agrisort_logs.rosmsgs.definitions import DETECTIONS_TYPE, check_version
+from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 
 __all__ = ["DetectionsMessage", "decode_detections", "encode_detections"]
 
@@ -102,8 +103,8 @@ def encode_detections(
         raise MessageError(f"ids has {len(track_ids)} entries for {n} boxes")
 
     detections: list[Any] = []
-    for (x1, y1, x2, y2), score, track_id in zip(arr.tolist(), score_arr.tolist(), track_ids, strict=True):
-        cx, cy, w, h = (x1 + x2) / 2.0, (y1 + y2) / 2.0, x2 - x1, y2 - y1
+    centred = xyxy_to_cxcywh(arr).tolist()
+    for (cx, cy, w, h), score, track_id in zip(centred, score_arr.tolist(), track_ids, strict=True):
         header = _header(store, ros_version, stamp_ns, frame_id)
         if ros_version == 2:
             center = new_message(
@@ -228,20 +229,20 @@ def decode_detections(msg: object) -> DetectionsMessage:
         detections = list(msg.detections)  # type: ignore[attr-defined]
         stamp_ns = _stamp_ns(header)
         frame_id = str(header.frame_id)
-        boxes = np.zeros((len(detections), 4), dtype=np.float64)
+        centred = np.zeros((len(detections), 4), dtype=np.float64)
         scores = np.ones(len(detections), dtype=np.float64)
         class_ids: list[str] = []
         track_ids: list[str] = []
         for i, det in enumerate(detections):
-            cx, cy = _center(det.bbox)
-            w, h = float(det.bbox.size_x), float(det.bbox.size_y)
-            boxes[i] = (cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0)
+            centred[i, :2] = _center(det.bbox)
+            centred[i, 2:] = float(det.bbox.size_x), float(det.bbox.size_y)
             class_id, scores[i] = _best_result(list(det.results))
             class_ids.append(class_id)
             track_id = getattr(det, "id", None)
             if track_id is None:
                 track_id = getattr(det, "tracking_id", "")
             track_ids.append(str(track_id))
+        boxes = cxcywh_to_xyxy(centred)
     except (AttributeError, TypeError, ValueError) as err:
         kind = getattr(msg, "__msgtype__", type(msg).__name__)
         raise MessageError(f"not a vision_msgs/msg/Detection2DArray-like message ({kind}): {err}") from err
