@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
+import threading
 from collections.abc import Sequence
+from types import FrameType
 
 from agrisort_logs import __version__
 from agrisort_logs.cli import demo, evaluate, inspect, process, track
 from agrisort_logs.cli.common import USER_ERRORS, Command, Parser, print_error
 
-__all__ = ["build_parser", "main"]
+__all__ = ["Terminated", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -23,16 +26,35 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like Ctrl-C, so that every partial output is removed on the way out."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (2 on bad input)."""
+    """Run the command line; returns the exit code (2 on bad input, 130 on Ctrl-C, 143 on SIGTERM)."""
     logging.basicConfig(level=logging.WARNING, format="agrisort-logs: warning: %(message)s")
     args = build_parser().parse_args(argv)
     run: Command = args.run
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         return run(args)
     except USER_ERRORS as err:
         print_error(err)
         return 2
+    except KeyboardInterrupt:
+        print_error("interrupted (Ctrl-C); the recording being processed left no outputs, finished ones stay")
+        return 130
+    except Terminated:
+        print_error("terminated (SIGTERM); the recording being processed left no outputs, finished ones stay")
+        return 143
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,8 @@ from agrisort_logs.cli.common import (
 from agrisort_logs.errors import UsageError
 
 __all__ = ["register"]
+
+log = logging.getLogger(__name__)
 
 
 def register(sub: Any) -> None:
@@ -52,15 +55,37 @@ def register(sub: Any) -> None:
         metavar="[IMAGE_TOPIC=]FILE",
         help="MOT det.txt with the detections, frames numbered in image order from 1",
     )
+    r.add_argument(
+        "--pair-tolerance-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="largest difference between an image's header stamp and its detections' (default: 1 ms)",
+    )
     r.add_argument("--json", action="store_true", help="print each run's summary as JSON")
     tracking_flags(r)
     r.set_defaults(run=run)
 
 
+def _distinct(paths: list[Path]) -> list[Path]:
+    """The recordings given, each once (the same file named twice is processed once, with a warning)."""
+    seen: dict[Path, Path] = {}
+    for p in paths:
+        key = p.resolve()
+        if key in seen:
+            log.warning("%s: given twice (as %s too); processed once", p, seen[key])
+            continue
+        seen[key] = p
+    return list(seen.values())
+
+
 def run(args: argparse.Namespace) -> int:
     """Process each recording; a failed one is reported and the others still run (exit code 2)."""
+    from agrisort_logs.pipeline.naming import output_names
     from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 
+    if args.pair_tolerance_ms is not None and not 0 <= args.pair_tolerance_ms <= 1000:
+        raise UsageError(f"--pair-tolerance-ms must be between 0 and 1000, got {args.pair_tolerance_ms}")
     opts = ProcessOptions(
         image_topics=list(dict.fromkeys(args.image_topic)),
         detections_topics=pairs(args.detections_topic, "--detections-topic"),
@@ -68,18 +93,21 @@ def run(args: argparse.Namespace) -> int:
         config=config_from(args),
         progress=show_progress(args),
     )
+    if args.pair_tolerance_ms is not None:
+        opts.pair_tolerance_s = args.pair_tolerance_ms / 1000
     for key, path in opts.detections_files.items():
         if not path.is_file():
             raise UsageError(f"--detections {path}: no such file")
         if key in opts.detections_topics:
             raise UsageError(f"both --detections and --detections-topic given for {key or 'the camera'}")
+    recordings = _distinct(args.recordings)
     failed = 0
-    if not args.json:
-        print("| recording | camera | frames | decoded | skipped | tracks | frames/s | truncated |")
-        print("|---|---|---|---|---|---|---|---|")
-    for rec in args.recordings:
+    header = not args.json
+    for rec, (name, reason) in zip(recordings, output_names(recordings), strict=True):
+        if reason:
+            log.warning("%s: %s", rec, reason)
         try:
-            summary = process_recording(rec, args.out, opts)
+            summary = process_recording(rec, args.out, opts, name=name, name_reason=reason)
         except USER_ERRORS as err:
             print_error(err)
             failed += 1
@@ -87,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print(summary.to_json(), flush=True)
             continue
+        if header:  # only above a first row: errors alone print no empty table
+            print("| recording | camera | frames | decoded | skipped | tracks | frames/s | truncated |")
+            print("|---|---|---|---|---|---|---|---|")
+            header = False
         for cam in summary.cameras:
             print(
                 f"| {Path(summary.recording).name} | {cam.image_topic} | {cam.frames_read} | "

@@ -6,6 +6,16 @@ come out in order once their detections are settled.
 
 from agrisort_logs.detect.base import DetectionKind, Detections, DetectionSource, Frame
 from agrisort_logs.detect.motfile import FileDetections
-from agrisort_logs.detect.topic import TopicDetections
+from agrisort_logs.detect.topic import DEFAULT_TOLERANCE_NS, TopicDetections
+from agrisort_logs.detect.validate import valid_detections
 
-__all__ = ["DetectionKind", "DetectionSource", "Detections", "FileDetections", "Frame", "TopicDetections"]
+__all__ = [
+    "DEFAULT_TOLERANCE_NS",
+    "DetectionKind",
+    "DetectionSource",
+    "Detections",
+    "FileDetections",
+    "Frame",
+    "TopicDetections",
+    "valid_detections",
+]

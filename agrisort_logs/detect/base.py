@@ -5,7 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,8 +97,8 @@ class DetectionSource(ABC):
         self.pending.append(frame)
         self.pending_bytes += len(frame.image.data)
 
-    def push_detections(self, stamp_ns: int, detections: Detections) -> None:  # noqa: B027
-        """Take one detections message, keyed by its image's stamp (a file source ignores it)."""
+    def push_detections(self, stamp_ns: int, detections: Detections, log_time: int) -> None:  # noqa: B027
+        """Take one detections message: its header stamp (0: unstamped) and log time (a file ignores it)."""
 
     def _pop(self) -> Frame:
         frame = self.pending.popleft()
@@ -108,3 +108,11 @@ class DetectionSource(ABC):
     @abstractmethod
     def ready(self, final: bool) -> list[Frame]:
         """The frames whose detections are settled, in order (``final``: the recording has ended)."""
+
+    def pairing(self) -> dict[str, Any]:
+        """How frames were given their detections, for ``summary.json``."""
+        return {"method": self.kind}
+
+    def finish(self, frames: int) -> list[str]:
+        """Warnings about the whole recording's pairing, once it has ended with ``frames`` images."""
+        return []

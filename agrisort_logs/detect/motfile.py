@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from agrisort_logs.detect.base import DetectionKind, Detections, DetectionSource, Frame
 from agrisort_logs.mot import read_detections
@@ -44,3 +45,18 @@ class FileDetections(DetectionSource):
     def ready(self, final: bool) -> list[Frame]:
         """Every held frame: a file's detections are known up front."""
         return [self._pop() for _ in range(len(self.pending))]
+
+    def pairing(self) -> dict[str, Any]:
+        """Frame k of the file is the k-th image."""
+        return {"method": "file frame number", "file_frames": len(self._frames)}
+
+    def finish(self, frames: int) -> list[str]:
+        """A warning when the file has detections for frames the recording does not have."""
+        beyond = [k for k in self._frames if k > frames]
+        if not beyond:
+            return []
+        n = sum(len(self._frames[k].scores) for k in beyond)
+        return [
+            f"{self.path}: {n} detections of {len(beyond)} frames beyond the recording's {frames} images "
+            f"(frames {min(beyond)} to {max(beyond)}) were not used; is it the det.txt of this recording?"
+        ]

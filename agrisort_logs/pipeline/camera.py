@@ -6,7 +6,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from agrisort_logs.detect import DetectionSource, FileDetections, Frame, TopicDetections
+from agrisort_logs.detect import DetectionSource, FileDetections, Frame, TopicDetections, valid_detections
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
 from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessage
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
@@ -65,12 +65,15 @@ class Camera:
         self.summary.skipped.append(entry)
         log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
 
-    def track(self, frame: Frame, decoded: DecodedFrame) -> Tracks:
-        """Track one decoded frame with its detections."""
+    def track(self, path: Path, frame: Frame, decoded: DecodedFrame) -> Tracks:
+        """Track one decoded frame with its detections (bad ones dropped, counted and warned about)."""
         s = self.summary
         s.width, s.height = decoded.width, decoded.height
         self.earlier[self.tracker.frame_count] = (frame.index, frame.stamp_ns)
-        d = frame.detections
+        d, dropped = valid_detections(frame.detections, decoded.width, decoded.height)
+        if dropped:
+            frame.detections = d
+            self._dropped(path, frame, dropped)
         tracks = self.tracker.update(
             d.boxes,
             d.scores,
@@ -82,17 +85,36 @@ class Camera:
         s.detections += len(d.scores)
         return tracks
 
+    def _dropped(self, path: Path, frame: Frame, dropped: dict[str, int]) -> None:
+        for reason, n in dropped.items():
+            if reason not in self.summary.detections_dropped:
+                log.warning(
+                    "%s: %s: detections dropped (%s), first in frame %d stamped %d from %s; "
+                    "the rest of the frame and the recording are kept",
+                    path,
+                    self.info.topic,
+                    reason,
+                    frame.index,
+                    frame.stamp_ns,
+                    self.source.description,
+                )
+            self.summary.detections_dropped[reason] = self.summary.detections_dropped.get(reason, 0) + n
+
     def forget_old_frames(self) -> None:
         """Bound the frames kept for backfilled boxes."""
         while len(self.earlier) > _EARLIER_FRAMES:
             del self.earlier[next(iter(self.earlier))]
 
-    def finish(self) -> CameraSummary:
-        """The camera's summary, with the tracker's and the source's counts."""
-        self.summary.tracks = self.tracker.track_count
-        self.summary.motion_failures = self.tracker.motion_failures
-        self.summary.frames_without_detections = self.source.frames_without_detections
-        return self.summary
+    def finish(self, path: Path) -> CameraSummary:
+        """The camera's summary, with the tracker's and the source's counts; warns about the pairing."""
+        s = self.summary
+        s.tracks = self.tracker.track_count
+        s.motion_failures = self.tracker.motion_failures
+        s.frames_without_detections = self.source.frames_without_detections
+        s.pairing = self.source.pairing()
+        for warning in self.source.finish(s.frames_read):
+            log.warning("%s: %s: %s", path, self.info.topic, warning)
+        return s
 
 
 class Cameras:
@@ -108,6 +130,7 @@ class Cameras:
         work_width: Width JPEGs may be decoded down to (0: full size).
         max_pending: Frames of one camera held while waiting for their detections.
         max_pending_bytes: Bytes of image data of one camera held while waiting.
+        tolerance_ns: Largest stamp difference between an image and its detections message.
 
     Raises:
         TopicError: A topic asked for is missing, or no camera can be chosen.
@@ -127,6 +150,7 @@ class Cameras:
         work_width: int,
         max_pending: int,
         max_pending_bytes: int,
+        tolerance_ns: int,
     ) -> None:
         infos = pick_cameras(rec, decoder, image_topics)
         det_topics = detection_topics(rec, infos, detections_topics, detections_files)
@@ -140,7 +164,7 @@ class Cameras:
             if info.topic in det_topics:
                 det = det_topics[info.topic]
                 ids = frozenset(t.id for t in rec.topics.values() if t.topic == det.topic)
-                source = TopicDetections(det.topic, ids, max_pending, max_pending_bytes)
+                source = TopicDetections(det.topic, ids, tolerance_ns, max_pending, max_pending_bytes)
             else:
                 source = FileDetections(files[info.topic], max_pending, max_pending_bytes)
             cam = Camera(info, source, config, work_width)

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from agrisort_logs import __version__
-from agrisort_logs.detect import Detections, Frame
-from agrisort_logs.errors import FrameError, MessageError
+from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame
+from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
 from agrisort_logs.pipeline.decode import DecodeQueue
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
@@ -40,6 +40,8 @@ class ProcessOptions:
         detections_topics: Detection2DArray topic per image topic (key "" means the only camera).
         detections_files: MOT det.txt file per image topic (key "" means the only camera).
         config: Tracker settings (its fps is used only where frames have no stamps).
+        pair_tolerance_s: Largest difference between an image's header stamp and its detections message's
+            (the nearest within it pairs; unstamped messages pair in order).
         max_pending: Frames of one camera held while waiting for their detections message.
         max_pending_bytes: Bytes of image data of one camera held while waiting (raw images are big).
         decode_workers: Threads that decode images (0: decode on the main thread).
@@ -52,6 +54,7 @@ class ProcessOptions:
     detections_topics: dict[str, str] = field(default_factory=dict)
     detections_files: dict[str, Path] = field(default_factory=dict)
     config: TrackerConfig = field(default_factory=lambda: TrackerConfig.preset("default"))
+    pair_tolerance_s: float = DEFAULT_TOLERANCE_NS / 1e9
     max_pending: int = 64
     max_pending_bytes: int = 64 << 20
     decode_workers: int = 1
@@ -62,8 +65,11 @@ class ProcessOptions:
 class _Run:
     """One recording through the stages."""
 
-    def __init__(self, rec: Recording, opts: ProcessOptions, out_dir: Path) -> None:
+    def __init__(
+        self, rec: Recording, opts: ProcessOptions, out_dir: Path, name: str, name_reason: str
+    ) -> None:
         self.rec, self.opts, self.out_dir = rec, opts, out_dir
+        self.name, self.name_reason = name, name_reason
         self.store = make_typestore(rec.ros_version)  # the one type store: input definitions and outputs
         self.decoder = MessageDecoder(rec.ros_version, self.store)
         keys = ("read_copy", "deserialise", "decode", "decode_wait", "track", "write")
@@ -84,32 +90,38 @@ class _Run:
             work_width,
             opts.max_pending,
             opts.max_pending_bytes,
+            round(opts.pair_tolerance_s * 1e9),
         )
-        self.outputs = RunOutputs(self.rec, self.out_dir, self.store)
+        self.outputs = RunOutputs(self.rec, self.out_dir, self.store, self.name)
         try:
             self.outputs.start([c.topics for c in self.cams.all])
             self._loop()
             t0 = time.perf_counter()
             self.outputs.commit()
             tm["write"] += time.perf_counter() - t0
+            summary = self._summary()
+            summary.timings_s = {k: round(v, 3) for k, v in tm.items()}
+            summary.timings_s["total"] = round(time.perf_counter() - t_start, 3)
+            frames = sum(c.frames_decoded for c in summary.cameras)
+            summary.timings_s["frames_per_s"] = round(frames / max(summary.timings_s["total"], 1e-9), 1)
+            write_summary(self.outputs.summary_path, summary)
+            self.outputs.install()  # the whole folder appears at once
+        except OSError as err:  # a full disk, a quota: anything the writers did not name
+            self.outputs.abort()
+            raise OutputError(
+                f"{self.out_dir}: cannot write the outputs ({err.strerror or err}); "
+                "free some space or choose another --out"
+            ) from err
         except BaseException:
             self.outputs.abort()
             raise
-        summary = self._summary()
-        summary.timings_s = {k: round(v, 3) for k, v in tm.items()}
-        summary.timings_s["total"] = round(time.perf_counter() - t_start, 3)
-        frames = sum(c.frames_decoded for c in summary.cameras)
-        summary.timings_s["frames_per_s"] = round(frames / max(summary.timings_s["total"], 1e-9), 1)
-        write_summary(self.out_dir / "summary.json", summary)
         return summary
 
     def _loop(self) -> None:
         """Read every message once: copy it, route images and detections, track what is settled."""
         rec, tm = self.rec, self.timings
         queue = DecodeQueue(self.opts.decode_workers, self._track, tm)
-        bar = _progress(
-            self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), recording_stem(rec.path)
-        )
+        bar = _progress(self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), self.name)
         try:
             t_read = time.perf_counter()
             for msg in rec.messages():
@@ -159,7 +171,7 @@ class _Run:
             log.warning("%s: a detections message on %s skipped: %s", self.rec.path, info.topic, err)
             return
         for c in self.cams.by_detections[msg.topic_id]:
-            c.source.push_detections(d.stamp_ns or msg.log_time, Detections(d.boxes, d.scores, d.class_ids))
+            c.source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids), msg.log_time)
             queue.submit(c, c.source.ready(final=False))
 
     def _track(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
@@ -168,7 +180,7 @@ class _Run:
             cam.skip(self.rec.path, frame.index, frame.log_time, why, frame.stamp_ns)
             return
         t0 = time.perf_counter()
-        tracks = cam.track(frame, decoded)
+        tracks = cam.track(self.rec.path, frame, decoded)
         t1 = time.perf_counter()
         self.timings["track"] += t1 - t0
         self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
@@ -186,12 +198,24 @@ class _Run:
             kind=rec.kind,
             software_version=__version__,
             outputs=self.outputs.paths,
-            cameras=[c.finish() for c in self.cams.all],
+            cameras=[c.finish(rec.path) for c in self.cams.all],
             messages_read=self.n_read,
             messages_written=self.outputs.writer.messages,
             truncated=rec.truncated,
             damage=[d.reason for d in rec.damage],
             tracker=asdict(self.opts.config),
+            output_name=self.name,
+            output_name_reason=self.name_reason,
+        )
+
+
+def _check_outside(rec: Recording, out_dir: Path) -> None:
+    """Refuse outputs inside a bag folder: the input is never changed."""
+    folder = Path(rec.path).resolve()
+    if folder.is_dir() and out_dir.resolve().is_relative_to(folder):
+        raise UsageError(
+            f"{out_dir}: is inside the bag folder {rec.path}; choose an --out outside it, "
+            "so that the recording stays as it was"
         )
 
 
@@ -204,14 +228,25 @@ def _progress(enabled: bool, total: int, name: str) -> Any:
 
 
 def process_recording(
-    path: str | Path, out: str | Path, options: ProcessOptions | None = None
+    path: str | Path,
+    out: str | Path,
+    options: ProcessOptions | None = None,
+    *,
+    name: str | None = None,
+    name_reason: str = "",
 ) -> ProcessSummary:
-    """Track every chosen camera of a recording and write the outputs under ``out/<recording stem>/``.
+    """Track every chosen camera of a recording and write the outputs under ``out/<name>/``.
+
+    The folder appears whole once everything is written; a failed or interrupted run leaves none (and
+    an earlier run's folder of the same name as it was).
 
     Args:
         path: MCAP file, ROS 2 bag folder or ROS 1 bag.
         out: Output folder; the recording's outputs go into a sub-folder named after it.
         options: What to process and how.
+        name: The sub-folder's name and the tables' ``recording`` value (default: the stem of the
+            resolved path; see :func:`agrisort_logs.pipeline.naming.output_names` for several recordings).
+        name_reason: How ``name`` was made unique, for the summary.
 
     Returns:
         The summary (also written as summary.json).
@@ -225,7 +260,10 @@ def process_recording(
     """
     opts = options or ProcessOptions()
     with open_recording(path) as rec:
-        summary = _Run(rec, opts, Path(out) / recording_stem(rec.path)).run()
+        name = name or recording_stem(Path(rec.path).resolve()) or "recording"
+        out_dir = Path(out) / name
+        _check_outside(rec, out_dir)
+        summary = _Run(rec, opts, out_dir, name, name_reason).run()
     if summary.truncated:
         log.warning(
             "%s: the recording is cut off or damaged (%s); read up to the last intact message",

@@ -242,7 +242,8 @@ def decode_detections(msg: object) -> DetectionsMessage:
             if track_id is None:
                 track_id = getattr(det, "tracking_id", "")
             track_ids.append(str(track_id))
-        boxes = cxcywh_to_xyxy(centred)
+        with np.errstate(invalid="ignore", over="ignore"):  # a NaN or Inf box is dropped later, and counted
+            boxes = cxcywh_to_xyxy(centred)
     except (AttributeError, TypeError, ValueError) as err:
         kind = getattr(msg, "__msgtype__", type(msg).__name__)
         raise MessageError(f"not a vision_msgs/msg/Detection2DArray-like message ({kind}): {err}") from err

@@ -1,12 +1,19 @@
-"""The outputs of one ``process`` run: the annotated recording and the Parquet tables, written together.
+"""The outputs of one ``process`` run: the annotated recording, the Parquet tables and the summary, as a set.
 
 Every input message is copied as it is read; each tracked frame adds an ImageAnnotations and a
 Detection2DArray message on the camera's ``<image topic>/agrisort/...`` topics, logged at the image's log
-time, and rows of the tables. Nothing appears under its final name before :meth:`RunOutputs.commit`.
+time, and rows of the tables. The files are written into a hidden staging folder beside the recording's
+output folder (``OUT/.<name>.<pid>.<random>.tmp``), which :meth:`RunOutputs.install` renames to
+``OUT/<name>`` once every file is complete: the folder appears whole, or not at all. A run killed
+before that leaves only its staging folder, which the next run into the same ``OUT`` removes.
 """
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +26,54 @@ from agrisort_logs.write.annotated import AnnotatedWriter, BagWriter, McapWriter
 from agrisort_logs.write.tables import TrackTables
 from tracker import Tracks
 
-__all__ = ["CameraTopics", "RunOutputs"]
+__all__ = ["OUTPUT_FILES", "CameraTopics", "RunOutputs", "remove_stale"]
+
+OUTPUT_FILES = frozenset(
+    {
+        "annotated.mcap",
+        "annotated.bag",
+        "tracks.parquet",
+        "detections.parquet",
+        "motion.parquet",
+        "summary.json",
+    }
+)
+"""The files of a recording's output folder; a folder holding anything else is never replaced."""
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's live process
+    return True
+
+
+def remove_stale(final: Path) -> list[Path]:
+    """Remove the staging and replaced folders that killed runs into ``final`` left beside it.
+
+    Only folders of this tool's naming (``.<name>.<pid>.<random>.tmp`` or ``.old``) whose process is
+    gone are removed; a run still going on keeps its own.
+
+    Returns:
+        The folders removed.
+    """
+    pattern = re.compile(rf"^\.{re.escape(final.name)}\.(\d+)\.[A-Za-z0-9_]+\.(tmp|old)$")
+    removed: list[Path] = []
+    try:
+        entries = list(final.parent.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.match(entry.name)
+        if m and entry.is_dir() and not entry.is_symlink() and not _pid_alive(int(m.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
 
 
 class CameraTopics:
@@ -52,45 +106,57 @@ def _annotated_writer(rec: Recording, out_dir: Path) -> AnnotatedWriter:
 
 
 class RunOutputs:
-    """The annotated copy of a recording plus ``tracks``, ``detections`` and ``motion.parquet``.
+    """The annotated copy of a recording plus ``tracks``, ``detections``, ``motion.parquet`` and the summary.
 
     Args:
         rec: The open recording.
-        out_dir: The recording's output folder (created).
+        out_dir: The recording's output folder, ``OUT/<name>`` (it appears at :meth:`install`).
         store: The run's type store (input definitions and the output types).
+        name: The ``recording`` column of the tables (default: the recording's stem).
 
     Raises:
-        OutputError: The folder or a file cannot be created.
+        OutputError: The folder cannot be created, or ``out_dir`` holds files that are not outputs.
     """
 
-    def __init__(self, rec: Recording, out_dir: Path, store: Typestore) -> None:
+    def __init__(self, rec: Recording, out_dir: Path, store: Typestore, name: str | None = None) -> None:
+        self.rec = rec
+        self.out_dir = out_dir
+        self.store = store
+        _check_replaceable(out_dir)
         try:
-            out_dir.mkdir(parents=True, exist_ok=True)
+            out_dir.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale(out_dir)
+            prefix = f".{out_dir.name}.{os.getpid()}."
+            self.staging = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=out_dir.parent))
         except OSError as err:
             raise OutputError(
                 f"{out_dir}: cannot create the output folder ({err.strerror}); choose another --out"
             ) from err
-        self.rec = rec
-        self.out_dir = out_dir
-        self.store = store
-        self.writer = _annotated_writer(rec, out_dir)
         try:
-            self.tables = TrackTables(out_dir, recording_stem(rec.path))
+            self.writer = _annotated_writer(rec, self.staging)
+            self.tables = TrackTables(self.staging, name or recording_stem(rec.path))
         except BaseException:
-            self.writer.abort()
+            shutil.rmtree(self.staging, ignore_errors=True)
             raise
 
     @property
     def paths(self) -> dict[str, str]:
         """Each output's final path, by name."""
         t = self.tables
-        return {
-            "annotated": str(self.writer.path),
-            "tracks": str(t.tracks.path),
-            "detections": str(t.detections.path),
-            "motion": str(t.motion.path),
-            "summary": str(self.out_dir / "summary.json"),
+        files = {
+            "annotated": self.writer.path,
+            "tracks": t.tracks.path,
+            "detections": t.detections.path,
+            "motion": t.motion.path,
         }
+        out = {k: str(self.out_dir / p.name) for k, p in files.items()}
+        out["summary"] = str(self.out_dir / "summary.json")
+        return out
+
+    @property
+    def summary_path(self) -> Path:
+        """Where ``summary.json`` is written before :meth:`install`."""
+        return self.staging / "summary.json"
 
     def start(self, cameras: list[CameraTopics]) -> None:
         """Register every input topic, each camera's output topics, and copy metadata and attachments."""
@@ -138,7 +204,7 @@ class RunOutputs:
         )
 
     def commit(self) -> None:
-        """Move every file to its final name.
+        """Finish every file in the staging folder.
 
         Raises:
             OutputError: A file cannot be finished.
@@ -146,7 +212,47 @@ class RunOutputs:
         self.writer.commit()
         self.tables.commit()
 
+    def install(self) -> None:
+        """Rename the staging folder to ``out_dir``, replacing an earlier run's outputs there.
+
+        Raises:
+            OutputError: The folder cannot be renamed.
+        """
+        final = self.out_dir
+        old = self.staging.with_suffix(".old")
+        try:
+            _check_replaceable(final)
+            if final.exists():
+                os.replace(final, old)
+            os.replace(self.staging, final)
+        except OSError as err:
+            if old.exists() and not final.exists():
+                os.replace(old, final)  # the earlier outputs stay as they were
+            self.abort()
+            raise OutputError(
+                f"{final}: cannot move the finished outputs into place ({err.strerror})"
+            ) from err
+        shutil.rmtree(old, ignore_errors=True)
+
     def abort(self) -> None:
-        """Drop every partial file."""
+        """Drop every partial file and the staging folder."""
         self.writer.abort()
         self.tables.abort()
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def _check_replaceable(final: Path) -> None:
+    """Refuse to replace anything but an earlier run's output folder."""
+    if not final.exists() and not final.is_symlink():
+        return
+    if final.is_symlink() or not final.is_dir():
+        raise OutputError(f"{final}: exists and is not an output folder; move it or choose another --out")
+    try:
+        others = sorted(p.name for p in final.iterdir() if p.name not in OUTPUT_FILES)
+    except OSError as err:
+        raise OutputError(f"{final}: cannot read the folder ({err.strerror}); choose another --out") from err
+    if others:
+        raise OutputError(
+            f"{final}: holds files that are not outputs of this tool ({', '.join(others[:3])}); "
+            "move them or choose another --out, so that nothing of yours is replaced"
+        )

@@ -33,6 +33,8 @@ class CameraSummary:
     tracks: int = 0
     track_rows: int = 0
     motion_failures: int = 0
+    detections_dropped: dict[str, int] = field(default_factory=dict)
+    pairing: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -50,6 +52,8 @@ class ProcessSummary:
     damage: list[str] = field(default_factory=list)
     tracker: dict[str, Any] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
+    output_name: str = ""
+    output_name_reason: str = ""
 
     def to_json(self) -> str:
         """The summary as indented JSON."""

@@ -48,7 +48,7 @@ def test_stages_by_hand_give_the_tracks_of_process(demo_seq: Path, tmp_path: Pat
                 n += 1
             elif msg.topic_id in det_ids:
                 d = decode_detections(decoder.decode(info, msg.data))
-                source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids))
+                source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids), msg.log_time)
             track(source.ready(final=False))
         track(source.ready(final=True))
 

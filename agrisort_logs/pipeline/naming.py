@@ -1,0 +1,59 @@
+"""Output folder names: one per recording, unique among the recordings of one run."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+from agrisort_logs.recording import recording_stem
+
+__all__ = ["output_names"]
+
+
+def _kind(path: Path) -> str:
+    return "bag-folder" if path.is_dir() else (path.suffix.lstrip(".").lower() or "file")
+
+
+def output_names(paths: Sequence[str | Path]) -> list[tuple[str, str]]:
+    """The output folder name of each recording, and how it was made unique ("" where it is the stem).
+
+    Paths are resolved first, so ``.`` is named after the folder it stands for. Recordings that share a
+    stem are told apart by their kind (``rec-mcap``, ``rec-bag``), then by their parent folder
+    (``a-rec``, ``b-rec``), then by a number (``rec-2``).
+
+    Args:
+        paths: The recordings, in the order given.
+
+    Returns:
+        ``(name, reason)`` per recording.
+    """
+    resolved = [Path(p).resolve() for p in paths]
+    stems = [recording_stem(p) or "recording" for p in resolved]
+    names = list(stems)
+    counts = Counter(stems)
+    for stem in [s for s, n in counts.items() if n > 1]:
+        group = [i for i, s in enumerate(stems) if s == stem]
+        kinds = [_kind(resolved[i]) for i in group]
+        if len(set(kinds)) == len(kinds):
+            for i, kind in zip(group, kinds, strict=True):
+                names[i] = f"{stem}-{kind}"
+            continue
+        parents = [resolved[i].parent.name or "root" for i in group]
+        for i, parent in zip(group, parents, strict=True):
+            names[i] = f"{parent}-{stem}"
+    taken: Counter[str] = Counter()
+    for i, name in enumerate(names):
+        taken[name] += 1
+        if taken[name] > 1:
+            names[i] = f"{name}-{taken[name]}"
+    out = []
+    for i, name in enumerate(names):
+        if name == stems[i]:
+            out.append((name, ""))
+            continue
+        others = [str(resolved[j]) for j in range(len(resolved)) if j != i and stems[j] == stems[i]]
+        out.append(
+            (name, f"shares the name {stems[i]} with {', '.join(others)}; its outputs are named {name}")
+        )
+    return out
