@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import configparser
+import logging
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -32,6 +33,8 @@ __all__ = [
     "read_sequence_info",
     "write_results",
 ]
+
+log = logging.getLogger(__name__)
 
 ResultRow = tuple[int, int, float, float, float, float, float]
 """frame (1-based), track id, x, y, w, h (top-left origin, pixels), score."""
@@ -276,6 +279,9 @@ def _locate(err: ValueError, texts: list[str], numbers: NDArray[np.int64]) -> Mo
 def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDetections]:
     """Read a MOT det.txt (frame, id, x, y, w, h, score, ...), keyed by 1-based frame.
 
+    Rows the tracker cannot use (a value in the first seven columns that is not a finite number, or a
+    width or height <= 0) are dropped with one warning naming the file, how many and their first lines.
+
     Args:
         path: The file.
         length: When given, frames beyond it are an error.
@@ -289,11 +295,12 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
     if not path.is_file():
         raise DetectionFileError(f"{path}: detection file not found")
     try:
-        raw = parse_mot_rows(path).values
+        rows = parse_mot_rows(path)
     except (ValueError, IndexError) as err:
         raise DetectionFileError(
             f"{path}: malformed ({err}); expected lines frame,id,x,y,w,h,score[,...]"
         ) from err
+    raw = _usable_detections(path, rows)
     if raw.size == 0:
         return {}
     frames = raw[:, 0]
@@ -312,6 +319,35 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
     for f, a, b in zip(uniq, start, ends, strict=True):
         out[int(f)] = FrameDetections(boxes[a:b], raw[a:b, 6].copy())
     return out
+
+
+_LINES_NAMED = 5
+"""How many line numbers of dropped rows a warning names."""
+
+
+def _usable_detections(path: Path, rows: MotRows) -> NDArray[np.float64]:
+    """The rows with finite values and a positive width and height; warn once about the others."""
+    raw = rows.values
+    bad = ~np.isfinite(raw).all(axis=1)
+    with np.errstate(invalid="ignore"):
+        bad |= ~(raw[:, 4] > 0) | ~(raw[:, 5] > 0)
+    if not bad.any():
+        return raw
+    lines = rows.line_numbers[bad]
+    named = ", ".join(str(int(n)) for n in lines[:_LINES_NAMED])
+    if lines.size > _LINES_NAMED:
+        named += ", ..."
+    log.warning(
+        "%s: %d of %d detections dropped (a value that is not a finite number, or a width or height <= 0) "
+        "at line%s %s; the other detections are used",
+        path,
+        lines.size,
+        len(raw),
+        "s" if lines.size > 1 else "",
+        named,
+    )
+    kept: NDArray[np.float64] = raw[~bad]
+    return kept
 
 
 def read_results(path: Path) -> NDArray[np.float64]:

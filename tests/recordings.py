@@ -183,6 +183,7 @@ def write_mcap(
     chunk_size: int = 1 << 20,
     compression: str | None = "zstd",
     store: Typestore | None = None,
+    **writer_options: Any,
 ) -> Path:
     """A ROS 2 MCAP (cdr channels, ros2msg schemas) written with mcap's Writer.
 
@@ -193,12 +194,13 @@ def write_mcap(
         chunk_size: Chunk size in bytes (small values give many chunks).
         compression: "zstd", "lz4" or None.
         store: Typestore for the schemas (default: the project's ROS 2 store).
+        writer_options: More of mcap's ``Writer`` arguments (``use_chunking``, ``enable_crcs``...).
     """
     store = store or make_typestore(2)
     kinds = {None: CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:
-        w = Writer(fh, chunk_size=chunk_size, compression=kinds[compression])
+        w = Writer(fh, chunk_size=chunk_size, compression=kinds[compression], **writer_options)
         w.start(profile="ros2", library="tests")
         schemas: dict[str, int] = {}
         chans = []

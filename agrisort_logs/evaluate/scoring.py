@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,8 @@ from agrisort_logs.evaluate.report import EvalReport, SequenceScores
 from agrisort_logs.evaluate.staging import discover, stage_sequence
 
 __all__ = ["evaluate"]
+
+log = logging.getLogger(__name__)
 
 _TRACKER_NAME = "agrisort"
 _COMBINED_KEY = "COMBINED_SEQ"
@@ -109,6 +112,33 @@ def _scores(name: str, per_class: dict[str, Any], gt_ids: int, track_ids: int) -
     )
 
 
+_NAMES_LISTED = 5
+"""How many sequence names an error or warning lists."""
+
+
+def _listed(names: list[str]) -> str:
+    """``a, b, c`` or ``a, b, c, d, e and 3 more``."""
+    shown = ", ".join(names[:_NAMES_LISTED])
+    return shown if len(names) <= _NAMES_LISTED else f"{shown} and {len(names) - _NAMES_LISTED} more"
+
+
+def _check_results_found(names: list[str], result_files: dict[str, Path], results_dir: Path) -> None:
+    """Raise when no sequence has a result file; warn about the sequences without one."""
+    missing = [name for name in names if name not in result_files]
+    if not missing:
+        return
+    if len(missing) == len(names):
+        raise EvaluationError(
+            f"no results in {results_dir} for {_listed(missing)}: expected <sequence>.txt files such as "
+            f"{results_dir / (names[0] + '.txt')}; pass the folder that track wrote (--out)"
+        )
+    log.warning(
+        "%s has no results for %s; scored as empty (every ground-truth box a false negative)",
+        results_dir,
+        _listed(missing),
+    )
+
+
 def evaluate(
     gt_root: Path,
     results_dir: Path,
@@ -119,7 +149,8 @@ def evaluate(
     """Score the tracker results in ``results_dir`` against the ground truth under ``gt_root``.
 
     Each result file is ``results_dir/<sequence>.txt``. A ground-truth sequence without a result file is
-    scored as an empty result (every gt box a false negative). Scoring uses TrackEval's
+    scored as an empty result (every gt box a false negative), with a warning naming it; when no
+    sequence has one, that is an error (the wrong folder, most likely). Scoring uses TrackEval's
     MotChallenge2DBox dataset without distractor preprocessing (MOT15 style), so every gt row with
     ``conf != 0`` counts whatever its class, and the HOTA, CLEAR and Identity metrics.
 
@@ -135,8 +166,9 @@ def evaluate(
         Per-sequence and combined scores.
 
     Raises:
-        EvaluationError: A folder is missing, a result file has no ground truth, a requested sequence
-            does not exist, a file is malformed, or TrackEval rejects the data.
+        EvaluationError: A folder is missing, a result file has no ground truth, no sequence has a
+            result file, a requested sequence does not exist, a file is malformed, or TrackEval rejects
+            the data.
     """
     if not 0.0 < iou_threshold <= 1.0:
         raise EvaluationError(f"iou_threshold {iou_threshold} is outside (0, 1]; pass a value such as 0.5")
@@ -172,6 +204,7 @@ def evaluate(
         tracker_dir.mkdir(parents=True)
         for name in names:
             stage_sequence(gt_sequences[name], result_files.get(name), gt_dir, tracker_dir)
+        _check_results_found(names, result_files, results_dir)
         res = _run_trackeval(stage_root, names, iou_threshold)
 
     per_sequence = []

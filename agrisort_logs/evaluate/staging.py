@@ -94,7 +94,8 @@ def read_mot_file(path: Path, what: str) -> MotRows:
     """Read and check a MOT text file (comma or whitespace separated).
 
     The first bad line in the file is reported: too few columns, a non-numeric value in the first seven,
-    a frame that is not a whole number >= 1 or an id that is not a whole number >= 0.
+    a frame that is not a whole number >= 1, an id that is not a whole number >= 0, or an x, y, w, h or
+    conf that is not a finite number (nan, inf).
 
     Args:
         path: The file.
@@ -130,11 +131,19 @@ def _whole(values: NDArray[np.float64], least: int) -> NDArray[np.bool_]:
     return ok
 
 
+_VALUE_COLUMNS = ("x", "y", "w", "h", "conf")
+"""Columns 3 to 7 of a MOT row, which must be finite numbers."""
+
+
 def _check_frames_and_ids(rows: MotRows, path: Path, what: str) -> None:
-    """Raise for the first row whose frame is not a whole number >= 1 or whose id is not one >= 0."""
+    """Raise for the first row with a bad frame, id, or box or conf value.
+
+    A frame must be a whole number >= 1, an id one >= 0, and x, y, w, h and conf finite numbers.
+    """
     frame_ok = _whole(rows.values[:, 0], 1)
     id_ok = _whole(rows.values[:, 1], 0)
-    bad = np.flatnonzero(~(frame_ok & id_ok))
+    finite = np.isfinite(rows.values[:, 2 : 2 + len(_VALUE_COLUMNS)])
+    bad = np.flatnonzero(~(frame_ok & id_ok & finite.all(axis=1)))
     if bad.size == 0:
         return
     row = int(bad[0])
@@ -142,8 +151,13 @@ def _check_frames_and_ids(rows: MotRows, path: Path, what: str) -> None:
     where = f"{what} file {path} line {rows.line_numbers[row]}"
     if not frame_ok[row]:
         raise EvaluationError(f"{where} has frame {fields[0]}; frames must be whole numbers starting at 1")
+    if not id_ok[row]:
+        raise EvaluationError(
+            f"{where} has id {fields[1]}; ids must be whole numbers >= 0 (is this a detection file?)"
+        )
+    column = int(np.flatnonzero(~finite[row])[0])
     raise EvaluationError(
-        f"{where} has id {fields[1]}; ids must be whole numbers >= 0 (is this a detection file?)"
+        f"{where} has {_VALUE_COLUMNS[column]} {fields[2 + column]}, not a finite number; fix the row"
     )
 
 

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from agrisort_logs.errors import FrameError
 from agrisort_logs.mot import (
     FrameDetections,
     ResultRow,
@@ -20,11 +21,20 @@ from agrisort_logs.mot import (
     read_detections,
     write_results,
 )
+from agrisort_logs.recording.imagedecode import decode_encoded
 from tracker import AgriSORT, TrackerConfig, Tracks
 from tracker.base import MotionSource
 from tracker.boxes import xyxy_to_xywh
 
-__all__ = ["FrameMotion", "SequenceRun", "iter_frames", "track_frames", "track_sequence", "tracks_to_rows"]
+__all__ = [
+    "FrameMotion",
+    "SequenceRun",
+    "iter_frames",
+    "read_frame",
+    "track_frames",
+    "track_sequence",
+    "tracks_to_rows",
+]
 
 log = logging.getLogger(__name__)
 
@@ -80,18 +90,35 @@ class SequenceRun:
         return self.frames / self.tracker_seconds if self.tracker_seconds > 0 else float("inf")
 
 
+def read_frame(path: Path) -> NDArray[np.uint8]:
+    """Read and decode one image file as BGR, strictly (a JPEG that libjpeg finds corrupt is an error).
+
+    Raises:
+        FrameError: The file cannot be read, is empty, or does not decode cleanly.
+    """
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise FrameError(f"cannot read the file ({err.strerror or err})") from err
+    if not data:
+        raise FrameError("the file is empty")
+    return decode_encoded(data, cv2.IMREAD_COLOR)
+
+
 def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uint8] | None]:
-    """Decode the sequence's images in order; an unreadable one yields None and is named in ``run``."""
+    """Decode the sequence's images in order; an unreadable or corrupt one yields None, named in ``run``."""
     for path in frame_paths(info):
         t0 = time.perf_counter()
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        run.decode_seconds += time.perf_counter() - t0
-        if img is None:
-            log.warning("%s: cannot read or decode the image; tracking this frame without it", path)
+        try:
+            img = read_frame(path)
+        except FrameError as err:
+            run.decode_seconds += time.perf_counter() - t0
+            log.warning("%s: cannot read or decode the image (%s); tracking this frame without it", path, err)
             run.skipped_frames.append(str(path))
             yield None
-        else:
-            yield np.asarray(img, np.uint8)
+            continue
+        run.decode_seconds += time.perf_counter() - t0
+        yield img
 
 
 def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:

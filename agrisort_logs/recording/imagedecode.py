@@ -5,11 +5,23 @@ converted to BGR. Tracking needs the image only for camera-motion estimation, wh
 about 640 pixels wide; so JPEGs are decoded straight to grey at 1/2, 1/4 or 1/8 scale (libjpeg's DCT
 scaling, several times faster than a full decode), and the full size is read from the JPEG header. Boxes
 stay in full-resolution pixels.
+
+libjpeg carries on through corrupt data with a warning on stderr (``Corrupt JPEG data: ...``, ``Premature
+end of JPEG file``) and OpenCV returns the partly grey image; for us those warnings are errors. So every
+compressed image is decoded with file descriptor 2 pointed at a private temporary file
+(:func:`decode_encoded`): a libjpeg complaint makes the frame a :class:`FrameError`, and neither libjpeg's
+nor OpenCV's own lines reach the user's terminal. Anything else written to stderr meanwhile (a warning
+logged by another thread) is passed on to the real stderr afterwards.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import struct
+import tempfile
+import threading
+from typing import IO, Any
 
 import cv2
 import numpy as np
@@ -18,7 +30,7 @@ from numpy.typing import NDArray
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.recording.images import BAYER_TO_BGR, DEPTH, DecodedFrame, ImageMessage, image_kind
 
-__all__ = ["compressed_size", "decode_image", "jpeg_size", "reduction_for"]
+__all__ = ["compressed_size", "decode_encoded", "decode_image", "jpeg_size", "reduction_for"]
 
 
 def jpeg_size(data: bytes | NDArray[np.uint8]) -> tuple[int, int] | None:
@@ -83,22 +95,136 @@ def reduction_for(width: int, work_width: int) -> int:
 
 def _decode_compressed(img: ImageMessage, grey: bool, reduce: int) -> DecodedFrame:
     buf = img.data if isinstance(img.data, bytes) else bytes(img.data)
-    arr = np.frombuffer(buf, np.uint8)
     size = jpeg_size(buf)
     if size is None:
         size = _png_size(buf)
         reduce = 1  # only JPEG decodes faster at a reduced size
     if size is None:
         raise FrameError("not a JPEG or PNG image")
-    if buf[:2] == b"\xff\xd8" and b"\xff\xd9" not in buf[-64:]:
-        raise FrameError("JPEG data is cut short (no end-of-image marker)")
     flag = _REDUCED.get((reduce, grey)) if reduce > 1 else None
     if flag is None:
         flag = cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR
-    out = cv2.imdecode(arr, flag)
+    return DecodedFrame(decode_encoded(buf, flag), size[0], size[1])
+
+
+# What libjpeg (its warnings, JWRN_* in jerror.h), libpng and OpenCV's logger write to stderr while
+# decoding. libjpeg prints only its first warning of an image.
+_DECODER_LINE = re.compile(
+    rb"(Corrupt JPEG data: [^\n]*|Premature end of JPEG file|Invalid SOS parameters for sequential JPEG"
+    rb"|Inconsistent progression sequence [^\n]*|Application transferred too many scanlines"
+    rb"|Warning: unknown JFIF revision number [^\n]*|Unknown Adobe color transform code [^\n]*"
+    rb"|libpng (?:warning|error): [^\n]*|\[ ?(?:VERBOSE|DEBUG|INFO|WARN|ERROR|FATAL)[:\]][^\n]*)\n?"
+)
+# Of those, the ones that do not mean the pixels are wrong.
+_HARMLESS = (b"Warning: unknown JFIF", b"Unknown Adobe", b"libpng warning", b"[")
+
+
+_SINK_LIMIT = 1 << 20
+"""Bytes of captured output after which the temporary file is emptied."""
+
+
+class _StderrCapture:
+    """Points file descriptor 2 at a private temporary file while a C decoder runs.
+
+    One decode at a time (a lock): fd 2 belongs to the whole process. The file is read from where the
+    last read stopped and emptied only now and then, so that a write another thread began just before
+    fd 2 was given back, and that lands after the read, is passed on with the next decode's.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._sink: IO[bytes] | None = None
+        self._pid = 0
+        self._read = 0  # bytes of the file already read
+
+    def _sink_fd(self) -> int:
+        if self._sink is None or self._pid != os.getpid():  # a forked child gets its own file
+            self._sink = tempfile.TemporaryFile(prefix="agrisort-stderr-")  # noqa: SIM115 (kept open)
+            self._pid, self._read = os.getpid(), 0
+        return self._sink.fileno()
+
+    def _new_output(self, sink: int) -> bytes:
+        """What was written to the file since the last call."""
+        size = os.fstat(sink).st_size
+        if size <= self._read:
+            return b""
+        chunks = []
+        while self._read < size:
+            chunk = os.pread(sink, size - self._read, self._read)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            self._read += len(chunk)
+        if self._read > _SINK_LIMIT:
+            os.ftruncate(sink, 0)
+            os.lseek(sink, 0, os.SEEK_SET)
+            self._read = 0
+        return b"".join(chunks)
+
+    def imdecode(self, arr: NDArray[np.uint8], flag: int) -> tuple[NDArray[Any] | None, str]:
+        """``cv2.imdecode`` with stderr captured: the image (None if it fails) and libjpeg's complaint."""
+        with self._lock:
+            try:
+                sink = self._sink_fd()
+                saved = os.dup(2)
+            except OSError:  # no stderr to capture (closed), or no temporary file: decode as is
+                return cv2.imdecode(arr, flag), ""
+            try:
+                os.dup2(sink, 2)
+                out = cv2.imdecode(arr, flag)
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+            text = self._new_output(sink)
+        if not text:
+            return out, ""
+        complaint = ""
+        for m in _DECODER_LINE.finditer(text):
+            line = m.group(1)
+            if not complaint and not line.startswith(_HARMLESS):
+                complaint = line.decode("utf-8", "replace")
+        _write_stderr(_DECODER_LINE.sub(b"", text))
+        return out, complaint
+
+
+def _write_stderr(data: bytes) -> None:
+    """Write what others wrote to stderr during a decode to the real stderr."""
+    while data:
+        try:
+            n = os.write(2, data)
+        except OSError:
+            return
+        data = data[n:]
+
+
+_CAPTURE = _StderrCapture()
+
+
+def decode_encoded(data: bytes, flag: int) -> NDArray[np.uint8]:
+    """Decode an encoded image (a JPEG or PNG file's bytes) with ``cv2.imdecode``, strictly.
+
+    Unlike ``cv2.imdecode`` alone, a JPEG that libjpeg finds corrupt or cut short is an error, not a
+    partly grey image, and nothing is printed to stderr. Thread-safe; decodes run one at a time.
+
+    Args:
+        data: The encoded image.
+        flag: ``cv2.IMREAD_*`` flag (colour, grey, or a reduced-size grey or colour decode).
+
+    Returns:
+        The decoded image.
+
+    Raises:
+        FrameError: The data does not decode, or libjpeg reports it corrupt (``Corrupt JPEG data: ...``)
+            or cut short.
+    """
+    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        raise FrameError("JPEG data is cut short (no end-of-image marker)")
+    out, complaint = _CAPTURE.imdecode(np.frombuffer(data, np.uint8), flag)
+    if complaint:
+        raise FrameError(f"the image data is corrupt ({complaint})")
     if out is None:
         raise FrameError("the image data does not decode")
-    return DecodedFrame(np.asarray(out, np.uint8), size[0], size[1])
+    return np.asarray(out, np.uint8)
 
 
 def _decode_raw(img: ImageMessage, grey: bool) -> DecodedFrame:

@@ -1,11 +1,13 @@
 """Reading MCAP recordings: one MCAP file, or the MCAP files of a ROS 2 bag, as one recording.
 
 Each file is read by :class:`~agrisort_logs.recording.mcapreader.McapFileReader` (indexed when its summary
-is intact, streamed when it is not); this module joins their channels into topics.
+is intact, streamed when it is not); this module joins their channels into topics and merges their messages
+by log time.
 """
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,11 +26,14 @@ __all__ = ["McapRecording"]
 
 
 class McapRecording(Recording):
-    """An MCAP file, or the MCAP files of a ROS 2 bag folder read one after the other.
+    """An MCAP file, or the MCAP files of a ROS 2 bag folder, their messages merged by log time.
+
+    A bag split into several files gives one stream: each file's messages come in log-time order, and the
+    files' streams are merged (a k-way merge, one message held per file), ties in the order of ``files``.
 
     Args:
         path: The recording as the user gave it (file or folder).
-        files: The MCAP files (default: ``[path]``).
+        files: The MCAP files (default: ``[path]``), in the bag's order.
         kind: ``mcap`` or ``ros2-mcap``.
 
     Raises:
@@ -105,20 +110,29 @@ class McapRecording(Recording):
         return all(f.indexed for f in self._files)
 
     def messages(self, topic_ids: set[int] | None = None) -> Iterator[RawMessage]:
-        """Messages in log-time order (per file; the files of a split bag follow one another)."""
+        """Messages in log-time order: the files of a split bag merged, ties in file order."""
+        streams = [
+            self._file_messages(f, local, topic_ids)
+            for f, local in zip(self._files, self._local, strict=True)
+        ]
         try:
-            for f, local in zip(self._files, self._local, strict=True):
-                wanted = None if topic_ids is None else {c for c, t in local.items() if t in topic_ids}
-                for log_time, cid, seq, pub, data in f.messages(wanted):
-                    if self.message_compression:
-                        data = self._decompress(data)
-                    yield RawMessage(local[cid], log_time, pub, seq, data)
+            yield from streams[0] if len(streams) == 1 else heapq.merge(*streams, key=_log_time)
         except OSError as err:
             raise RecordingError(
                 f"{self.path}: read error ({err.strerror}); check the disk and retry"
             ) from err
         finally:
             self._sync_damage()
+
+    def _file_messages(
+        self, f: McapFileReader, local: dict[int, int], topic_ids: set[int] | None
+    ) -> Iterator[RawMessage]:
+        """One file's messages in log-time order, on the recording's topic ids."""
+        wanted = None if topic_ids is None else {c for c, t in local.items() if t in topic_ids}
+        for log_time, cid, seq, pub, data in f.messages(wanted):
+            if self.message_compression:
+                data = self._decompress(data)
+            yield RawMessage(local[cid], log_time, pub, seq, data)
 
     def _sync_damage(self) -> None:
         for d in (d for f in self._files for d in f.damage):
@@ -147,6 +161,10 @@ class McapRecording(Recording):
         """Close the files."""
         for f in self._files:
             f.fh.close()
+
+
+def _log_time(msg: RawMessage) -> int:
+    return msg.log_time
 
 
 def _with_count(info: TopicInfo, count: int) -> TopicInfo:

@@ -1,16 +1,16 @@
 """One MCAP file, read through its summary when intact, scanned from the start when not.
 
 An intact file (valid footer, summary CRC, chunk indexes that point at chunks) is read chunk by chunk through
-its index, merging chunks that overlap in time so that messages come in log-time order. A file cut off
-mid-write, or with a damaged summary, is first scanned (channels and counts, no message kept), then streamed
-in file order through a small reordering window. A damaged chunk (bad CRC, undecompressable) is skipped and
+its index, merging chunks that overlap in time so that messages come in log-time order. Every other file is
+read from the start (:class:`~agrisort_logs.recording.mcapstream.McapStream`): a file cut off mid-write or
+with a damaged summary (noted as damage), and an intact one that has no chunk index to read through (an
+unchunked file, or one without a summary). A damaged chunk (bad CRC, undecompressable) is skipped and
 reported; a chunk cut off by the end of the file gives up the messages it holds whole.
 """
 
 from __future__ import annotations
 
 import heapq
-import io
 import struct
 import zlib
 from collections.abc import Iterator
@@ -22,13 +22,11 @@ from agrisort_logs.errors import RecordingError
 from agrisort_logs.recording.mcaprecords import (
     FOOTER_LEN,
     MAGIC,
-    MAX_CHUNK,
     OP_ATTACHMENT,
     OP_ATTACHMENT_INDEX,
     OP_CHANNEL,
     OP_CHUNK,
     OP_CHUNK_INDEX,
-    OP_DATA_END,
     OP_FOOTER,
     OP_HEADER,
     OP_MESSAGE,
@@ -38,43 +36,33 @@ from agrisort_logs.recording.mcaprecords import (
     OP_STATISTICS,
     BadRecordError,
     attachment_record,
-    chunk_record,
-    decompress_chunk,
     inner_records,
     message_record,
     parse_record,
-    plausible_opcode,
 )
-from agrisort_logs.recording.model import Attachment, Damage, RawMessage, in_time_order, open_checked
+from agrisort_logs.recording.mcapstream import McapStream
+from agrisort_logs.recording.model import Attachment, open_checked
 
 __all__ = ["McapFileReader"]
 
 
-class McapFileReader:
-    """One MCAP file: its summary (when intact) or a first scan of it."""
+class McapFileReader(McapStream):
+    """One MCAP file: its summary (when intact) or a first scan of it.
+
+    Raises:
+        RecordingError: The file cannot be opened, is not an MCAP file, or its header is damaged.
+    """
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.fh, self.size = open_checked(path, MAGIC, "an MCAP file (bad magic)")
-        self.profile = ""
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
-        self.counts: dict[int, int] = {}
-        self.time_range: tuple[int, int] | None = None
-        self.chunk_indexes: list[ChunkIndex] = []
-        self.attachment_offsets: list[int] = []
-        self.metadata_offsets: list[int] = []
-        self.damage: list[Damage] = []
+        super().__init__(path, *open_checked(path, MAGIC, "an MCAP file (bad magic)"))
         self.indexed = False
-        self.footer_ok = False
-        self.has_summary = False
         self.bad_chunks: set[int] = set()
         try:
             self._read_header()
             try:
                 self.indexed = self._read_summary()
             except BadRecordError:
-                self.indexed = False
+                self.indexed = self.summary_ok = False
             if not self.indexed:
                 self.schemas, self.channels, self.counts = {}, {}, {}
                 self.attachment_offsets, self.metadata_offsets = [], []
@@ -151,7 +139,9 @@ class McapFileReader:
                     offset
                 )
         if not self.chunk_indexes or not self.channels:
-            return False  # unchunked or channel-less: stream it
+            # unchunked, or its channels only in the data section: an intact summary that gives no index
+            self.summary_ok, self.summary_stats = True, stats
+            return False
         for ci in self.chunk_indexes:
             if not self.data_start <= ci.chunk_start_offset < summary_start:
                 return False
@@ -177,148 +167,11 @@ class McapFileReader:
             )
         return True
 
-    # -- streaming ---------------------------------------------------------
-    def _note(self, offset: int, reason: str, truncated: bool) -> None:
-        if all(d.offset != offset for d in self.damage):
-            self.damage.append(Damage(offset, reason, truncated))
-
-    def _chunk_records(self, offset: int, body: bytes, partial: bool) -> Iterator[tuple[int, memoryview]]:
-        """The records of one chunk; a damaged chunk is noted and gives none."""
-        try:
-            head = chunk_record(body, partial)
-            data = decompress_chunk(head, partial)
-            records = list(inner_records(data, partial))
-        except BadRecordError as err:
-            self._note(offset, f"chunk at byte {offset} skipped: {err}", partial)
-            return
-        yield from records
-
-    def _walk(self) -> Iterator[tuple[int, int, memoryview]]:
-        """(offset, opcode, body) of every record of the data section in file order, chunks opened."""
-        fh, pos = self.fh, self.data_start
-        fh.seek(pos)
-        while True:
-            head = fh.read(9)
-            if len(head) == 0:
-                self._note(pos, f"file ends at byte {pos} without a summary (cut off mid-write)", True)
-                return
-            if len(head) < 9:
-                self._note(pos, f"file ends inside a record header at byte {pos} (cut off mid-write)", True)
-                return
-            opcode, length = struct.unpack("<BQ", head)
-            if not plausible_opcode(opcode):
-                self._note(
-                    pos, f"unknown record kind 0x{opcode:02x} at byte {pos}; reading stopped there", True
-                )
-                return
-            remaining = self.size - pos - 9
-            if length > remaining or (opcode == OP_CHUNK and length > MAX_CHUNK):
-                if opcode == OP_CHUNK and length <= MAX_CHUNK and not self.footer_ok:
-                    # a file cut off mid-write: keep the whole records of its last chunk
-                    body = fh.read(remaining)
-                    n = 0
-                    for inner_op, inner in self._chunk_records(pos, body, partial=True):
-                        n += 1
-                        yield pos, inner_op, inner
-                    self._note(
-                        pos,
-                        f"file ends inside the chunk at byte {pos}; its {n} whole records were kept",
-                        True,
-                    )
-                else:
-                    self._note(
-                        pos, f"record at byte {pos} runs past the end of the file (cut off or damaged)", True
-                    )
-                return
-            if opcode in (OP_DATA_END, OP_FOOTER):
-                if length != (4 if opcode == OP_DATA_END else 20):
-                    self._note(pos, f"damaged record at byte {pos}; reading stopped there", True)
-                return
-            if opcode in (OP_ATTACHMENT,):
-                fh.seek(length, io.SEEK_CUR)
-                after = fh.read(9)
-                fh.seek(-len(after), io.SEEK_CUR)
-                next_at = pos + 9 + length
-                if len(after) == 9 and (
-                    not plausible_opcode(after[0])
-                    or struct.unpack_from("<Q", after, 1)[0] > self.size - next_at - 9
-                ):
-                    # the record does not end where the next one starts: its length is damaged
-                    self._note(pos, f"damaged attachment record at byte {pos}; reading stopped there", True)
-                    return
-                yield pos, opcode, memoryview(b"")
-            else:
-                data = fh.read(length)
-                if opcode == OP_CHUNK:
-                    for inner_op, inner in self._chunk_records(pos, data, partial=False):
-                        yield pos, inner_op, inner
-                else:
-                    yield pos, opcode, memoryview(data)
-            pos += 9 + length
-
-    def _prescan(self) -> None:
-        if not self.footer_ok:
-            self._note(
-                self.size, "no footer at the end of the file (cut off mid-write?); read from the start", True
-            )
-        elif self.has_summary:
-            # a summary that fails its CRC or does not fit the file: the file is damaged somewhere
-            self._note(
-                self.size,
-                "the summary section is damaged or does not fit the file; read from the start",
-                False,
-            )
-        first, last = None, None
-        orphans = 0
-        for offset, opcode, body in self._walk():
-            try:
-                if opcode == OP_SCHEMA:
-                    schema = parse_record(Schema, bytes(body))
-                    self.schemas.setdefault(schema.id, schema)
-                elif opcode == OP_CHANNEL:
-                    channel = parse_record(Channel, bytes(body))
-                    self.channels.setdefault(channel.id, channel)
-                elif opcode == OP_MESSAGE:
-                    channel_id, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
-                    if channel_id in self.channels:
-                        self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
-                        first = log_time if first is None else min(first, log_time)
-                        last = log_time if last is None else max(last, log_time)
-                    else:
-                        orphans += 1
-                elif opcode == OP_ATTACHMENT:
-                    self.attachment_offsets.append(offset)
-                elif opcode == OP_METADATA:
-                    self.metadata_offsets.append(offset)
-            except (BadRecordError, struct.error):
-                self._note(offset, f"damaged record at byte {offset} skipped", False)
-        if orphans:
-            self._note(-3, f"{orphans} messages skipped: their channel record is missing or damaged", False)
-        if first is not None and last is not None:
-            self.time_range = (first, last)
-
     def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         """(log_time, channel_id, sequence, publish_time, data) in log-time order."""
         if self.indexed:
             return self._indexed_messages(channel_ids)
-        return (
-            (m.log_time, m.topic_id, m.sequence, m.publish_time, m.data)
-            for m in in_time_order(self._file_order(channel_ids))
-        )
-
-    def _file_order(self, channel_ids: set[int] | None) -> Iterator[RawMessage]:
-        """The messages as the file holds them (topic_id is the channel id here)."""
-        for offset, opcode, body in self._walk():
-            if opcode != OP_MESSAGE:
-                continue
-            try:
-                channel_id, seq, log_time, pub, data = message_record(body)
-            except BadRecordError:
-                self._note(offset, f"damaged message record at byte {offset} skipped", False)
-                continue
-            if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
-                continue
-            yield RawMessage(channel_id, log_time, pub, seq, data)
+        return self._streamed_messages(channel_ids)
 
     def _indexed_messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         pending = sorted(self.chunk_indexes, key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))

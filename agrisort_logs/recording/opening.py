@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ruamel.yaml import YAML
@@ -10,12 +11,12 @@ from ruamel.yaml.error import YAMLError
 from agrisort_logs.errors import RecordingError
 from agrisort_logs.recording.mcapfile import McapRecording
 from agrisort_logs.recording.mcaprecords import MAGIC
-from agrisort_logs.recording.model import Recording
+from agrisort_logs.recording.model import Damage, Recording
 from agrisort_logs.recording.ros1bag import Ros1BagRecording
 from agrisort_logs.recording.ros1scan import Ros1ScanRecording
 from agrisort_logs.recording.sqlite import Db3Recording
 
-__all__ = ["open_recording", "recording_stem"]
+__all__ = ["natural_key", "open_recording", "recording_stem"]
 
 _ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -39,6 +40,11 @@ def _yaml_problem(err: YAMLError) -> str:
     if problem and mark is not None:
         return f"{problem} at line {mark.line + 1}"
     return " ".join(str(err).split())
+
+
+def natural_key(path: Path) -> list[int | str]:
+    """Sort key that puts file names in natural order: ``rec_2.mcap`` before ``rec_10.mcap``."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
 
 
 def _bag_metadata(folder: Path) -> tuple[list[str], str]:
@@ -93,7 +99,10 @@ def open_recording(path: str | Path) -> Recording:
     if p.is_dir():
         names, compression = _bag_metadata(p)
         listed = [p / name for name in names]
-        files = [f for f in listed if f.is_file()] or sorted(p.glob("*.mcap")) + sorted(p.glob("*.db3"))
+        files = [f for f in listed if f.is_file()]
+        missing = [f for f in listed if not f.is_file()] if files else []
+        if not files:  # no metadata.yaml (a recorder that crashed writes none), or none of its files
+            files = sorted(p.glob("*.mcap"), key=natural_key) + sorted(p.glob("*.db3"), key=natural_key)
         if any(f.suffix not in (".mcap", ".db3") for f in files):
             raise RecordingError(
                 f"{p}: storage file {files[0].name} is compressed or of an unknown kind; "
@@ -111,6 +120,10 @@ def open_recording(path: str | Path) -> Recording:
             rec = McapRecording(p, mcaps, kind="ros2-mcap")
         if rec is not None:
             rec.message_compression = compression
+            rec.damage += [
+                Damage(-1, f"{f.name}: listed in metadata.yaml but missing; its messages are lost", False)
+                for f in missing
+            ]
             return rec
         if listed:
             raise RecordingError(

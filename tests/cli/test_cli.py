@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -116,3 +117,86 @@ def test_demo_command(
     out = capsys.readouterr().out
     assert "COMBINED" in out and "HOTA" in out
     assert (tmp_path / "results" / "DemoRow.txt").is_file()
+
+
+def test_track_drops_nan_detections_with_a_warning(
+    demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    seq = tmp_path / "DemoRow"
+    shutil.copytree(demo_seq, seq)
+    det = seq / "det" / "det.txt"
+    lines = det.read_text(encoding="utf-8").splitlines()
+    n = len(lines)
+    lines[4] = "5,-1,nan,nan,nan,nan,nan,-1,-1,-1"
+    lines.append("7,-1,10,10,0,30,0.9,-1,-1,-1")
+    det.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with caplog.at_level(logging.WARNING):
+        assert main(["track", str(seq), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    assert "| DemoRow | 60 |" in capsys.readouterr().out
+    warned = [r.getMessage() for r in caplog.records if "det.txt" in r.getMessage()]
+    assert len(warned) == 1
+    assert warned[0].startswith(f"{det}: 2 of {n + 1} detections dropped")
+    assert f"lines 5, {n + 1}" in warned[0]
+    assert read_results(tmp_path / "o" / "DemoRow.txt").shape[0] > 100
+
+
+def test_track_prints_no_decoder_line_for_corrupt_frames(
+    demo_seq: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A frame with 3000 bytes zeroed in the middle and one cut short: skipped and counted in the table,
+    and no libjpeg or OpenCV line on stderr."""
+    seq = tmp_path / "DemoRow"
+    shutil.copytree(demo_seq, seq)
+    zeroed, cut = seq / "img1" / "000012.jpg", seq / "img1" / "000033.jpg"
+    data = zeroed.read_bytes()
+    zeroed.write_bytes(data[: len(data) // 2] + bytes(3000) + data[len(data) // 2 + 3000 :])
+    cut.write_bytes(cut.read_bytes()[: len(cut.read_bytes()) * 6 // 10])
+    assert main(["track", str(seq), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    out, err = capfd.readouterr()
+    assert out.splitlines()[2].endswith("| 2 |")  # two skipped frames in the table row
+    assert not [line for line in err.splitlines() if "JPEG" in line or "WARN:" in line], err
+
+
+def _gt_copy(demo_seq: Path, tmp_path: Path) -> Path:
+    gt = tmp_path / "gt" / "DemoRow"
+    shutil.copytree(demo_seq, gt)
+    return gt
+
+
+def _replace_line(path: Path, index: int, column: int, value: str) -> str:
+    lines = path.read_text(encoding="utf-8").splitlines()
+    fields = lines[index].split(",")
+    fields[column] = value
+    lines[index] = ",".join(fields)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return lines[index]
+
+
+@pytest.mark.parametrize("where", ["gt", "results"])
+def test_eval_nan_is_a_one_line_error_naming_file_and_line(
+    demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str
+) -> None:
+    gt = _gt_copy(demo_seq, tmp_path)
+    results = tmp_path / "res"
+    assert main(["track", str(demo_seq), "--out", str(results), "--no-progress"]) == 0
+    capsys.readouterr()
+    bad = gt / "gt" / "gt.txt" if where == "gt" else results / "DemoRow.txt"
+    _replace_line(bad, 6, 4, "nan")
+    assert main(["eval", "--gt", str(gt.parent), "--results", str(results)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    err = captured.err.strip()
+    assert err.count("\n") == 0
+    assert f"{bad} line 7 has w nan" in err
+
+
+def test_eval_on_an_empty_results_folder_is_an_error(
+    demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "res").mkdir()
+    assert main(["eval", "--gt", str(demo_seq), "--results", str(tmp_path / "res")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    err = captured.err.strip()
+    assert err.count("\n") == 0
+    assert "no results" in err and "DemoRow" in err and str(tmp_path / "res") in err

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import logging
+import re
 import shutil
 from collections.abc import Iterable
 from dataclasses import replace
@@ -168,10 +170,13 @@ def test_extra_tracker_id_gives_positive_count_error(layout: tuple[Path, Path]) 
 
 
 def test_missing_result_file_counts_all_false_negatives(layout: tuple[Path, Path]) -> None:
-    gt_root, results = layout  # results folder is empty
+    gt_root, results = layout
+    write_gt(gt_root / "seqB", two_objects())
+    write_results(results, "seqB", two_objects())  # seqA has no result file
 
-    s = only(evaluate(gt_root, results))
+    s = evaluate(gt_root, results).sequences[0]
 
+    assert s.name == "seqA"
     assert s.fn == 2 * N_FRAMES
     assert (s.fp, s.ids, s.mt, s.ml) == (0, 0, 0, 2)
     assert s.mota == 0.0
@@ -195,6 +200,53 @@ def test_missing_result_for_one_of_two_sequences(tmp_path: Path) -> None:
     assert report.combined.gt_ids == 4
     assert report.combined.track_ids == 2
     assert report.combined.mota == pytest.approx(20 / 30)
+
+
+def test_missing_results_are_named_in_a_warning(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    gt_root = tmp_path / "gt"
+    for name in ("seqA", "seqB", "seqC"):
+        write_gt(gt_root / name, two_objects())
+    results = tmp_path / "results"
+    write_results(results, "seqB", two_objects())
+
+    with caplog.at_level(logging.WARNING):
+        report = evaluate(gt_root, results)
+
+    assert [(s.name, s.fn) for s in report.sequences] == [("seqA", 20), ("seqB", 0), ("seqC", 20)]
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert warned == [f"{results} has no results for seqA, seqC; scored as empty (every ground-truth box "
+                      "a false negative)"]
+
+
+def test_no_result_for_any_sequence_raises(tmp_path: Path) -> None:
+    """An empty results folder (or one with only other files) is the wrong folder, not a 0 % score."""
+    gt_root = tmp_path / "gt"
+    for name in ("seqA", "seqB"):
+        write_gt(gt_root / name, two_objects())
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "notes.md").write_text("not results\n", encoding="utf-8")
+    with pytest.raises(EvaluationError) as info:
+        evaluate(gt_root, results)
+    message = str(info.value)
+    assert message.startswith(f"no results in {results} for seqA, seqB: expected <sequence>.txt files")
+    assert "\n" not in message
+    write_results(results, "seqA", two_objects())
+    with pytest.raises(EvaluationError, match=r"for seqB: "):
+        evaluate(gt_root, results, sequences=["seqB"])  # seqA's results are not the ones asked for
+
+
+def test_nan_in_gt_or_results_raises_naming_file_and_line(layout: tuple[Path, Path]) -> None:
+    gt_root, results = layout
+    result_file = write_lines(results / "seqA.txt", [*map(result_line, two_objects()[:3]),
+                                                     "2,2,nan,30,60,90,1,-1,-1,-1"])
+    with pytest.raises(EvaluationError, match=re.escape(f"result file {result_file} line 4 has x nan")):
+        evaluate(gt_root, results)
+    write_results(results, "seqA", two_objects())
+    gt_file = gt_root / "seqA" / "gt.txt"
+    gt_file.write_text(gt_file.read_text(encoding="utf-8") + "11,1,10,20,inf,80,1,-1,-1,-1\n", "utf-8")
+    with pytest.raises(EvaluationError, match=re.escape(f"ground truth file {gt_file} line 21 has w inf")):
+        evaluate(gt_root, results)
 
 
 def test_result_without_gt_raises(layout: tuple[Path, Path]) -> None:

@@ -40,6 +40,18 @@ MALFORMED = {
         "1,-3,10,20,50,80,1\n1,1,x,20,50,80,1",
         "1 has id -3; ids must be whole numbers >= 0 (is this a detection file?)",
     ),
+    "nan-x": (f"{GOOD}\n1,2,nan,20,50,80,1", "2 has x nan, not a finite number; fix the row"),
+    "inf-h": (f"{GOOD}\n\n1,2,10,20,50,inf,1", "3 has h inf, not a finite number; fix the row"),
+    "nan-conf": ("1 1 10 20 50 80 NaN", "1 has conf NaN, not a finite number; fix the row"),
+    "minus-inf-w": (f"{GOOD}\n1,2,10,20,-inf,80,1", "2 has w -inf, not a finite number; fix the row"),
+    "nan-before-bad-frame": (
+        "1,1,10,nan,50,80,1\n0,1,10,20,50,80,1",
+        "1 has y nan, not a finite number; fix the row",
+    ),
+    "nan-before-short-line": (
+        f"{GOOD}\n1,1,10,20,nan,80,1\n1,1,1",
+        "2 has w nan, not a finite number; fix the row",
+    ),
 }
 
 

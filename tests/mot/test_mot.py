@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import re
 import warnings
 from pathlib import Path
@@ -340,3 +341,44 @@ def test_tracker_boxes_written_as_results_read_back(tmp_path: Path) -> None:
     originals = sorted((r[0], r[2], r[3], r[4], r[5]) for r in DETECTIONS)
     got = sorted(tuple(v) for v in back[:, [0, 2, 3, 4, 5]].tolist())
     np.testing.assert_allclose(np.array(got), np.array(originals), atol=5e-3)
+
+
+def test_read_detections_drops_unusable_rows_with_one_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Rows with nan or inf, or a zero or negative width or height, are dropped; the rest are kept."""
+    path = tmp_path / "det" / "det.txt"
+    path.parent.mkdir()
+    lines = [
+        "1,-1,10,20,30,40,0.9,-1,-1,-1",
+        "1,-1,nan,20,30,40,0.8,-1,-1,-1",  # line 2
+        "2,-1,10,20,30,40,0.7,-1,-1,-1",
+        "2,-1,10,20,0,40,0.7,-1,-1,-1",  # line 4: zero width
+        "3,-1,10,20,30,-5,0.7,-1,-1,-1",  # line 5: negative height
+        "3,-1,10,20,30,40,inf,-1,-1,-1",  # line 6: infinite score
+        "",
+        "3,-1,1,2,3,4,0.5,-1,-1,-1",
+        "nan,-1,1,2,3,4,0.5,-1,-1,-1",  # line 9: nan frame
+        "4,-1,1,2,3,4,0.5,-1,-1,-1",
+        "4,-1,1,2,3,-inf,0.5,-1,-1,-1",  # line 11
+    ]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with caplog.at_level(logging.WARNING):
+        dets = read_detections(path, length=4)
+    assert sorted(dets) == [1, 2, 3, 4]
+    np.testing.assert_allclose(dets[1].boxes, [[10, 20, 40, 60]])
+    np.testing.assert_allclose(dets[2].scores, [0.7])
+    np.testing.assert_allclose(dets[3].boxes, [[1, 2, 4, 6]])
+    np.testing.assert_allclose(dets[4].boxes, [[1, 2, 4, 6]])
+    warnings_ = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings_) == 1
+    assert warnings_[0].startswith(f"{path}: 6 of 10 detections dropped")
+    assert "lines 2, 4, 5, 6, 9, ..." in warnings_[0]
+
+
+def test_read_detections_clean_file_warns_nothing(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    path = tmp_path / "det.txt"
+    path.write_text("2,-1,5,6,7,8,0.5\n", encoding="utf-8")
+    with caplog.at_level(logging.WARNING):
+        read_detections(path)
+    assert not caplog.records

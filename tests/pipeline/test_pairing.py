@@ -146,3 +146,22 @@ def test_a_bad_detection_is_dropped_and_counted(
     assert "rec.mcap" in warning and reason in warning and "frame 5" in warning
     table = pq.read_table(summary.outputs["detections"]).to_pydict()
     assert np.isfinite(table["x"]).all() and len(table["x"]) == cam.detections
+
+
+def test_det_txt_frames_beyond_the_recording_are_warned_about(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    seq = render(tmp_path / "seq")
+    stamps = [stamp_of(k) for k in range(FRAMES)]
+    path = _recording(tmp_path, stamps, stamps)
+    det = tmp_path / "det.txt"
+    lines = (seq / "det" / "det.txt").read_text().splitlines()
+    det.write_text("\n".join([*lines, f"{FRAMES + 3},-1,10,10,20,20,0.9,-1,-1,-1"]) + "\n")
+    with caplog.at_level(logging.WARNING):
+        summary = process_recording(
+            path, tmp_path / "out", ProcessOptions(detections_files={"": det}, image_topics=[IMAGE])
+        )
+    cam = summary.cameras[0]
+    assert cam.frames_decoded == FRAMES and cam.pairing["method"] == "file frame number"
+    (warning,) = [r.getMessage() for r in caplog.records if "beyond the recording" in r.getMessage()]
+    assert str(det) in warning and f"frames {FRAMES + 3} to {FRAMES + 3}" in warning

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import base64
+import logging
+import os
 import struct
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -11,6 +15,17 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from recordings import (
+    COMPRESSED,
+    DET_TOPIC,
+    DETECTIONS_TYPE,
+    FRAMES,
+    McapTopic,
+    camera_messages,
+    frame_jpegs,
+    render,
+    write_mcap,
+)
 
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.pipeline.demo import DemoSpec, render_demo
@@ -18,6 +33,8 @@ from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.recording.imagedecode import compressed_size, decode_image, jpeg_size, reduction_for
 from agrisort_logs.recording.images import COLOR, DEPTH, GREY, ImageMessage, image_kind, image_message
 from converters.recording import sequence_to_recording
+
+SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 
 RNG = np.random.default_rng(3)
 BGR = RNG.integers(0, 255, (48, 64, 3), dtype=np.uint8)
@@ -223,6 +240,7 @@ def test_fast_decode_tracks_like_a_full_decode(tmp_path: Path) -> None:
         assert s.cameras[0].frames_decoded == 60 and s.cameras[0].width == 1280
     fast, full = tables
     assert set(fast["track_id"]) == set(full["track_id"])
+
     def key(t: dict[str, list[float]]) -> dict[tuple[float, float], tuple[float, ...]]:
         cols = (t["frame_index"], t["track_id"], t["x"], t["y"], t["w"], t["h"])
         return {(f, i): (x, y, w, h) for f, i, x, y, w, h in zip(*cols, strict=True)}
@@ -232,3 +250,192 @@ def test_fast_decode_tracks_like_a_full_decode(tmp_path: Path) -> None:
     assert len(common) >= 0.97 * max(len(a), len(b))
     err = np.array([np.abs(np.subtract(a[k], b[k])).max() for k in common])
     assert np.median(err) < 0.05 and np.percentile(err, 95) < 0.5  # measured: 6e-5 and 0.004 px
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Corrupt JPEGs that libjpeg decodes with a warning are frame errors, and nothing reaches stderr
+# ----------------------------------------------------------------------------------------------------------
+
+DECODER_LINES = ("Corrupt JPEG", "Premature end", "JPEG", "[ WARN", "[ERROR", "libpng")
+
+
+def _scan_start(jpg: bytes) -> int:
+    """Offset of the entropy-coded data: just after the start-of-scan segment."""
+    sos = jpg.index(b"\xff\xda")
+    length: int = struct.unpack_from(">H", jpg, sos + 2)[0]
+    return sos + 2 + length
+
+
+def corrupt(jpg: bytes, how: str) -> bytes:
+    """A cv2-encoded JPEG damaged the ways files and messages get damaged; each still starts as a JPEG."""
+    mid = len(jpg) // 2
+    if how == "zeroed-middle":  # 3000 bytes zeroed; the end-of-image marker is still there
+        return jpg[:mid] + bytes(3000) + jpg[mid + 3000 :]
+    if how == "cut-60":
+        return jpg[: len(jpg) * 6 // 10]
+    if how == "cut-60-eoi":  # cut short, then an end-of-image marker (a writer that closed the file)
+        return jpg[: len(jpg) * 6 // 10] + b"\xff\xd9"
+    if how == "flipped":  # every 97th byte of the middle of the entropy data XOR 0x5a
+        data = bytearray(jpg)
+        start = _scan_start(jpg)
+        for k in range(start + (len(jpg) - start) // 3, len(jpg) - (len(jpg) - start) // 3, 97):
+            data[k] ^= 0x5A
+        return bytes(data)
+    raise AssertionError(how)
+
+
+CORRUPTIONS = ["zeroed-middle", "cut-60", "cut-60-eoi", "flipped"]
+
+
+@pytest.fixture(scope="module")
+def frame_jpg(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    """A real cv2-encoded 1280x720 frame of the demo row."""
+    seq = render_demo(tmp_path_factory.mktemp("big"), DemoSpec(frames=1, width=1280, height=720, bunches=14))
+    return (seq / "img1" / "000001.jpg").read_bytes()
+
+
+@pytest.mark.parametrize("how", CORRUPTIONS)
+@pytest.mark.parametrize(
+    ("grey", "reduce"), [(False, 1), (True, 1), (True, 2), (True, 4), (True, 8), (False, 4)]
+)
+def test_corrupt_jpeg_is_a_frame_error_and_prints_nothing(
+    frame_jpg: bytes, how: str, grey: bool, reduce: int, capfd: pytest.CaptureFixture[str]
+) -> None:
+    bad = corrupt(frame_jpg, how)
+    assert bad[:2] == b"\xff\xd8" and jpeg_size(bad) == (1280, 720)
+    with pytest.raises(FrameError, match=r"cut short|corrupt"):
+        decode_image(ImageMessage(True, "jpeg", bad), grey=grey, reduce=reduce)
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
+
+
+def _valid_jpegs(demo_seq: Path) -> list[tuple[str, bytes]]:
+    """A few hundred real JPEGs: the demo frames as written, re-encoded (qualities, progressive, 4:4:4), and
+    the shared sample images when present."""
+    out = []
+    for p in sorted((demo_seq / "img1").glob("*.jpg")):
+        data = p.read_bytes()
+        out.append((p.name, data))
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        assert img is not None
+        k = int(p.stem)
+        params = [
+            [cv2.IMWRITE_JPEG_QUALITY, 30 + k],
+            [cv2.IMWRITE_JPEG_PROGRESSIVE, 1],
+            [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444],
+            [cv2.IMWRITE_JPEG_RST_INTERVAL, 4, cv2.IMWRITE_JPEG_OPTIMIZE, 1],
+        ][k % 4]
+        out.append((f"{p.name} {params}", _encode(img, params)))
+        out.append((f"{p.name} grey", _encode(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), [])))
+    shared = SHARED / "models" / "images"
+    out += [(p.name, p.read_bytes()) for p in sorted(shared.glob("*.jpg"))] if shared.is_dir() else []
+    return out
+
+
+def _encode(img: np.ndarray, params: list[int]) -> bytes:
+    ok, buf = cv2.imencode(".jpg", img, params)
+    assert ok
+    return buf.tobytes()
+
+
+def test_valid_jpegs_decode_exactly_as_opencv_does(demo_seq: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """No false positives: every valid JPEG decodes at every scale, to OpenCV's own pixels."""
+    jpegs = _valid_jpegs(demo_seq)
+    assert len(jpegs) >= 180
+    flags = {
+        (True, 1): cv2.IMREAD_GRAYSCALE,
+        (False, 1): cv2.IMREAD_COLOR,
+        (True, 2): cv2.IMREAD_REDUCED_GRAYSCALE_2,
+        (True, 4): cv2.IMREAD_REDUCED_GRAYSCALE_4,
+        (True, 8): cv2.IMREAD_REDUCED_GRAYSCALE_8,
+    }
+    for name, data in jpegs:
+        for (grey, reduce), flag in flags.items():
+            got = decode_image(ImageMessage(True, "jpeg", data), grey=grey, reduce=reduce)
+            want = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+            assert want is not None
+            assert np.array_equal(got.image, want), (name, grey, reduce)
+    assert capfd.readouterr() == ("", "")
+
+
+def test_stderr_written_during_a_decode_reaches_stderr(
+    frame_jpg: bytes, capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What another thread writes to fd 2 while a frame decodes (a logged warning, a progress bar) is not
+    lost, and not mistaken for libjpeg's complaint; libjpeg's line itself is kept off."""
+    real = cv2.imdecode
+
+    def noisy(arr: np.ndarray, flag: int) -> np.ndarray | None:
+        os.write(2, b"\r 50%|#####     | frame 5\nagrisort-logs: warning: from elsewhere\n")
+        return real(arr, flag)
+
+    monkeypatch.setattr(cv2, "imdecode", noisy)
+    assert decode_image(ImageMessage(True, "jpeg", frame_jpg), reduce=2).image.shape == (360, 640)
+    assert capfd.readouterr().err == "\r 50%|#####     | frame 5\nagrisort-logs: warning: from elsewhere\n"
+    with pytest.raises(FrameError, match="Corrupt JPEG data"):
+        decode_image(ImageMessage(True, "jpeg", corrupt(frame_jpg, "zeroed-middle")), reduce=2)
+    assert capfd.readouterr().err == "\r 50%|#####     | frame 5\nagrisort-logs: warning: from elsewhere\n"
+
+
+def test_decoding_on_threads_while_another_writes_to_stderr(
+    frame_jpg: bytes, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """Decodes on worker threads (as process runs them) against a thread writing to fd 2 all along: every
+    frame gets its own verdict and every line written by the other thread arrives."""
+    stop = threading.Event()
+    written: list[str] = []
+
+    def writer() -> None:
+        while not stop.is_set() or len(written) < 50:
+            line = f"line {len(written)}\n"
+            os.write(2, line.encode())
+            written.append(line)
+
+    jpegs = [corrupt(frame_jpg, "zeroed-middle") if k % 5 == 2 else frame_jpg for k in range(40)]
+
+    def verdict(data: bytes) -> bool:
+        try:
+            decode_image(ImageMessage(True, "jpeg", data), reduce=4)
+        except FrameError:
+            return False
+        return True
+
+    t = threading.Thread(target=writer)
+    t.start()
+    try:
+        with ThreadPoolExecutor(3) as pool:
+            verdicts = list(pool.map(verdict, jpegs))
+    finally:
+        stop.set()
+        t.join()
+    assert verdicts == [k % 5 != 2 for k in range(40)]
+    err = capfd.readouterr().err
+    assert sorted(err.splitlines(keepends=True)) == sorted(written)
+
+
+def test_process_skips_and_counts_corrupt_jpegs_and_prints_no_decoder_line(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    """A frame with 3000 bytes zeroed in the middle (its end-of-image marker intact), one cut short with an
+    end-of-image marker after the cut, and one with flipped bytes are skipped, counted and named."""
+    seq = render(tmp_path / "seq")
+    jpegs = frame_jpegs(seq)
+    bad = {3: "zeroed-middle", 6: "cut-60-eoi", 8: "flipped"}
+    for k, how in bad.items():
+        jpegs[k] = corrupt(jpegs[k], how)
+    topic = "/camera/color/image_raw/compressed"
+    path = write_mcap(
+        tmp_path / "damaged.mcap",
+        [McapTopic(topic, COMPRESSED), McapTopic(DET_TOPIC, DETECTIONS_TYPE)],
+        camera_messages(seq, 0, 1, jpegs=jpegs),
+    )
+    with caplog.at_level(logging.WARNING):
+        summary = process_recording(path, tmp_path / "out", ProcessOptions())
+    cam = summary.cameras[0]
+    assert (cam.frames_read, cam.frames_skipped, cam.frames_decoded) == (FRAMES, 3, FRAMES - 3)
+    assert sorted(s["frame_index"] for s in cam.skipped) == sorted(bad)
+    assert all("corrupt" in s["reason"] for s in cam.skipped)
+    err = capfd.readouterr().err
+    assert not [line for line in err.splitlines() if any(m in line for m in DECODER_LINES)], err
+    warned = [r.getMessage() for r in caplog.records if "skipped" in r.getMessage()]
+    assert [any(f"frame {k} skipped" in w for w in warned) for k in sorted(bad)] == [True] * 3
