@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from rosbags.typesys.store import Typestore
 
+from agrisort_logs.errors import FrameError
+from agrisort_logs.recording.imagedecode import decode_encoded
 from agrisort_logs.rosmsgs import encode_detections
 from converters.errors import ConversionError
 
@@ -65,11 +67,12 @@ class SourceFrame:
         """
         if self.array is not None:
             return self.array
-        assert self.path is not None
-        img = cv2.imread(str(self.path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise ConversionError(f"{self.path}: cannot read or decode the image")
-        return np.asarray(img, dtype=np.uint8)
+        if self.path is None:
+            raise ConversionError(f"frame {self.index}: has neither pixels nor an image file")
+        try:
+            return decode_encoded(self.path.read_bytes(), cv2.IMREAD_COLOR)
+        except (OSError, FrameError) as err:  # a corrupt JPEG is an error here, not a grey patch
+            raise ConversionError(f"{self.path}: cannot read or decode the image ({err})") from err
 
     def encoded(self, ext: str) -> bytes:
         """The image as a compressed file: the file's own bytes when it already is one of this type."""
