@@ -46,9 +46,9 @@ DEFAULT_CACHE = (
 )
 
 
-def render(shared: Path, cache: Path) -> None:
-    """Render bench.json into ``cache`` unless a complete rendering is there."""
-    spec = shared / "vinesim" / "bench.json"
+def render(shared: Path, cache: Path, spec: Path | None = None) -> None:
+    """Render ``spec`` (default: bench.json) into ``cache`` unless a complete rendering is there."""
+    spec = spec or shared / "vinesim" / "bench.json"
     import json
 
     names = [s["name"] for s in json.loads(spec.read_text())]
@@ -165,13 +165,20 @@ def main() -> None:
     ap.add_argument(
         "--shared", type=Path, default=REPO.parent / "shared", help="the shared folder with vinesim/"
     )
+    ap.add_argument(
+        "--spec",
+        type=Path,
+        default=None,
+        help="a vinesim spec to render instead of bench.json (benchmarks/xval.json: the cross-validation "
+        "rows, one vine variety each); give it its own --cache",
+    )
     ap.add_argument("--no-peers", action="store_true", help="run only AgriSORT")
     ap.add_argument(
         "--all-cmc", action="store_true", help="also run the default preset with every CMC variant"
     )
     args = ap.parse_args()
 
-    render(args.shared, args.cache)
+    render(args.shared, args.cache, args.spec)
     infos = [read_sequence_info(s) for s in find_sequences([args.cache])]
     runners: dict[str, Runner] = {"AgriSORT default": ours("default"), "AgriSORT paper": ours("paper")}
     if args.all_cmc:
@@ -205,8 +212,9 @@ def main() -> None:
     for name in runners:
         reports[name] = evaluate(args.cache, results / slug(name))
 
+    spec_name = args.spec.name if args.spec else "bench.json"
     print(
-        f"\nTracking on vinesim bench.json, COMBINED ({sum(i.length for i in infos)} frames, "
+        f"\nTracking on vinesim {spec_name}, COMBINED ({sum(i.length for i in infos)} frames, "
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; frames/s = tracker update "
         "calls only, camera motion included, decoding excluded)\n"
     )

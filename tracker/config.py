@@ -44,8 +44,9 @@ class TrackerConfig:
             them when the camera comes back (a U-turn along the row); bunches do not move.
         memory_s: Seconds a track is remembered after its last match (world_memory).
         memory_iou: Smallest IoU of a re-found match (world_memory).
-        refine_motion: Correct the camera motion with the matched tracks' mean residual, so that
-            coasting and remembered tracks do not drift.
+        refine_motion: Correct the camera motion with the matched tracks' median residual (off in
+            both presets: with a few matches that residual is mostly detection noise, and applied every
+            frame it random-walks the remembered tracks, so bunches seen again get new ids).
         backfill: When a track is confirmed, also report its tentative boxes (offline runs).
     """
 
@@ -120,7 +121,6 @@ class TrackerConfig:
                 instant_score=0.8,
                 world_memory=True,
                 memory_iou=0.25,
-                refine_motion=True,
                 backfill=True,
             )
         else:
