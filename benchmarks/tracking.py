@@ -28,6 +28,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from agrisort_logs.count import stitch_rows  # noqa: E402
 from agrisort_logs.evaluate import EvalReport, evaluate  # noqa: E402
 from agrisort_logs.mot import (  # noqa: E402
     FrameDetections,
@@ -96,8 +97,10 @@ def ours(preset: str, cmc: str = "lk-affine") -> Runner:
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
     ) -> tuple[list, float]:
-        tracker = AgriSORT(replace(TrackerConfig.preset(preset, cmc=cmc), fps=info.frame_rate))
+        config = replace(TrackerConfig.preset(preset, cmc=cmc), fps=info.frame_rate)
+        tracker = AgriSORT(config)
         rows: list = []
+        motions = []
         spent = 0.0
         for k, frame in enumerate(frames, start=1):
             d = dets.get(k, FrameDetections.empty())
@@ -105,6 +108,11 @@ def ours(preset: str, cmc: str = "lk-affine") -> Runner:
             tracks = tracker.update(d.boxes, d.scores, frame, timestamp=(k - 1) / info.frame_rate)
             spent += time.perf_counter() - t0
             rows.extend(tracks_to_rows(tracks))
+            motions.append(tracks.motion.matrix)
+        if config.offline_stitch:  # the offline pass is part of the default preset, timed with it
+            t0 = time.perf_counter()
+            rows, _ = stitch_rows(rows, motions, config)
+            spent += time.perf_counter() - t0
         return rows, spent
 
     return run

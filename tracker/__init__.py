@@ -20,6 +20,7 @@ from tracker.cmc import (
 from tracker.config import PRESETS, TrackerConfig
 from tracker.errors import ConfigError, InputError, TrackerError
 from tracker.kalman import BoxKalmanFilter
+from tracker.stitch import Merge, RowFrame, StitchResult, stitch
 
 __all__ = [
     "CMC_METHODS",
@@ -33,9 +34,12 @@ __all__ = [
     "IdentityEstimator",
     "InputError",
     "LKEstimator",
+    "Merge",
     "MotionEstimator",
     "MotionSource",
     "ORBEstimator",
+    "RowFrame",
+    "StitchResult",
     "Tracker",
     "TrackerConfig",
     "TrackerError",
@@ -44,6 +48,7 @@ __all__ = [
     "cxcywh_to_xyxy",
     "iou_matrix",
     "make_estimator",
+    "stitch",
     "xywh_to_xyxy",
     "xyxy_to_cxcywh",
     "xyxy_to_xywh",

@@ -48,6 +48,10 @@ class TrackerConfig:
             both presets: with a few matches that residual is mostly detection noise, and applied every
             frame it random-walks the remembered tracks, so bunches seen again get new ids).
         backfill: When a track is confirmed, also report its tentative boxes (offline runs).
+        offline_stitch: After the whole sequence, join the tracklets of one bunch in the row frame
+            (:func:`tracker.stitch.stitch`); applied by ``track`` (the MOT-sequence runner).
+        stitch_distance: Largest row-frame distance of two tracklets of one bunch, in box sizes.
+        stitch_size_ratio: Largest ratio of their row-frame widths (and heights).
     """
 
     fps: float = 30.0
@@ -73,6 +77,9 @@ class TrackerConfig:
     memory_iou: float = 0.1
     refine_motion: bool = False
     backfill: bool = False
+    offline_stitch: bool = False
+    stitch_distance: float = 1.0
+    stitch_size_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         if self.fps <= 0:
@@ -91,6 +98,8 @@ class TrackerConfig:
             raise ConfigError("min_hits must be >= 1 and tentative_max_misses >= 0")
         if self.max_coast_s < 0 or self.memory_s < 0:
             raise ConfigError("max_coast_s and memory_s must be >= 0")
+        if self.stitch_distance <= 0 or self.stitch_size_ratio < 1:
+            raise ConfigError("stitch_distance must be > 0 and stitch_size_ratio >= 1")
 
     @classmethod
     def preset(cls, name: str = "default", **overrides: Any) -> TrackerConfig:
@@ -122,6 +131,7 @@ class TrackerConfig:
                 world_memory=True,
                 memory_iou=0.25,
                 backfill=True,
+                offline_stitch=True,
             )
         else:
             raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")

@@ -33,13 +33,17 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from(args)
     infos = [read_sequence_info(s) for s in find_sequences(args.sequences)]
-    print("| sequence | frames | tracks | tracker frames/s | camera-motion fallbacks | skipped frames |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| sequence | frames | tracks | tracker frames/s | camera-motion fallbacks | skipped frames "
+        "| tracks before stitching |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for info in infos:
         seq_run = track_sequence(info, args.out, config, progress=show_progress(args))
         print(
             f"| {seq_run.name} | {seq_run.frames} | {seq_run.tracks} | {seq_run.tracker_fps:.1f} | "
-            f"{seq_run.motion_failures} | {len(seq_run.skipped_frames)} |",
+            f"{seq_run.motion_failures} | {len(seq_run.skipped_frames)} | "
+            f"{seq_run.tracks_before_stitching} |",
             flush=True,
         )
     print(f"results: {args.out}")

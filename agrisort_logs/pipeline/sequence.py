@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from agrisort_logs.count import stitch_rows
 from agrisort_logs.errors import FrameError
 from agrisort_logs.mot import (
     FrameDetections,
@@ -22,7 +23,7 @@ from agrisort_logs.mot import (
     write_results,
 )
 from agrisort_logs.recording.imagedecode import decode_encoded
-from tracker import AgriSORT, TrackerConfig, Tracks
+from tracker import AgriSORT, Merge, TrackerConfig, Tracks
 from tracker.base import MotionSource
 from tracker.boxes import xyxy_to_xywh
 
@@ -70,6 +71,9 @@ class SequenceRun:
         skipped_frames: Image files that could not be read or decoded (tracked without an image).
         rows: The MOT result rows.
         motion: Every frame's camera motion, in frame order.
+        tracks_before_stitching: Track IDs before the offline stitching pass.
+        merges: The tracklets the stitching pass joined (which id became which).
+        stitch_seconds: Time spent stitching.
         output: The results file, when one was written.
     """
 
@@ -82,12 +86,16 @@ class SequenceRun:
     skipped_frames: list[str] = field(default_factory=list)
     rows: list[ResultRow] = field(default_factory=list)
     motion: list[FrameMotion] = field(default_factory=list)
+    tracks_before_stitching: int = 0
+    merges: list[Merge] = field(default_factory=list)
+    stitch_seconds: float = 0.0
     output: Path | None = None
 
     @property
     def tracker_fps(self) -> float:
-        """Frames per second of the tracker alone."""
-        return self.frames / self.tracker_seconds if self.tracker_seconds > 0 else float("inf")
+        """Frames per second of the tracker alone, the offline stitching pass included."""
+        spent = self.tracker_seconds + self.stitch_seconds
+        return self.frames / spent if spent > 0 else float("inf")
 
 
 def read_frame(path: Path) -> NDArray[np.uint8]:
@@ -196,6 +204,13 @@ def track_sequence(
     tracker = AgriSORT(replace(config, fps=info.frame_rate))
     run = SequenceRun(info.name)
     track_frames(tracker, iter_frames(info, run), dets, info, run, progress)
+    run.tracks_before_stitching = run.tracks
+    if config.offline_stitch:
+        t0 = time.perf_counter()
+        run.rows, stitched = stitch_rows(run.rows, [m.matrix for m in run.motion], config)
+        run.stitch_seconds = time.perf_counter() - t0
+        run.tracks = stitched.tracks_after
+        run.merges = stitched.merges
     if out_dir is not None:
         run.output = out_dir / f"{info.name}.txt"
         write_results(run.output, run.rows)

@@ -153,7 +153,8 @@ def test_track_prints_no_decoder_line_for_corrupt_frames(
     cut.write_bytes(cut.read_bytes()[: len(cut.read_bytes()) * 6 // 10])
     assert main(["track", str(seq), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
     out, err = capfd.readouterr()
-    assert out.splitlines()[2].endswith("| 2 |")  # two skipped frames in the table row
+    cells = [c.strip() for c in out.splitlines()[2].strip("|").split("|")]
+    assert cells[5] == "2"  # two skipped frames in the table row
     assert not [line for line in err.splitlines() if "JPEG" in line or "WARN:" in line], err
 
 

@@ -105,3 +105,21 @@ def test_read_frame_gives_what_imread_gives(demo_seq: Path, tmp_path: Path) -> N
         want = cv2.imread(str(p), cv2.IMREAD_COLOR)
         assert want is not None
         assert np.array_equal(read_frame(p), want), p
+
+
+def test_track_sequence_stitches_offline_with_the_default_preset(demo_seq: Path, tmp_path: Path) -> None:
+    from agrisort_logs.mot import read_results, read_sequence_info
+    from agrisort_logs.pipeline.sequence import track_sequence
+    from tracker import TrackerConfig
+
+    info = read_sequence_info(demo_seq)
+    run = track_sequence(info, tmp_path / "default", TrackerConfig.preset("default"))
+    rows = read_results(tmp_path / "default" / f"{info.name}.txt")
+    keys = [(int(f), int(i)) for f, i in rows[:, :2]]
+    assert len(keys) == len(set(keys))  # one box per id and frame
+    assert len(set(rows[:, 1].astype(int))) == run.tracks <= run.tracks_before_stitching
+    assert run.tracks_before_stitching - run.tracks == len(run.merges)
+    merged = {m.merged for m in run.merges}
+    assert not merged & set(rows[:, 1].astype(int))  # merged ids are gone from the results
+    paper = track_sequence(info, tmp_path / "paper", TrackerConfig.preset("paper"))
+    assert paper.merges == [] and paper.tracks == paper.tracks_before_stitching  # a purely causal run

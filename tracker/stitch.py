@@ -1,0 +1,198 @@
+"""Offline stitching: the tracklets of one bunch, split when it left the view and came back, joined.
+
+The tracker runs online and causally; a whole recording allows more. Every frame's camera motion is
+chained into a frame-to-row transform (the first frame's pixels), so that every matched box has a
+position in one row frame. Bunches do not move, so two tracklets whose row-frame positions coincide,
+with consistent sizes, and which were never matched in the same frame, are one bunch. Tracklets are
+linked end to start by one global assignment (the Hungarian algorithm on the row-frame distances),
+links form chains, and each chain takes its first tracklet's id. Every merge is recorded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from tracker.errors import InputError
+
+__all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
+
+FloatArray = NDArray[np.float64]
+
+
+class RowFrame:
+    """Chains frame-to-frame camera motion into each frame's transform to the row frame (frame 0's pixels).
+
+    Feed every frame's previous -> current 3x3 matrix in order with :meth:`add` (the first frame's is
+    ignored: it has no previous frame).
+    """
+
+    def __init__(self) -> None:
+        self._to_frame: FloatArray = np.eye(3)
+        self._to_row: list[FloatArray] = []
+
+    def __len__(self) -> int:
+        return len(self._to_row)
+
+    def add(self, motion: FloatArray) -> None:
+        """Append the next frame's motion (previous frame's pixels -> this frame's)."""
+        m = np.asarray(motion, dtype=np.float64)
+        if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+            raise InputError("motion must be a finite 3x3 matrix")
+        if self._to_row:
+            self._to_frame = m @ self._to_frame
+        try:
+            inverse = np.asarray(np.linalg.inv(self._to_frame), dtype=np.float64)
+        except np.linalg.LinAlgError:  # a degenerate estimate: keep the previous frame's transform
+            inverse = self._to_row[-1] if self._to_row else np.eye(3)
+            self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
+        self._to_row.append(inverse)
+
+    def to_row(self, frame: int, boxes: FloatArray) -> FloatArray:
+        """Boxes [x1, y1, x2, y2] of 0-based ``frame`` as row-frame [xc, yc, w, h]."""
+        a = self._to_row[frame]
+        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, np.ones(len(b))])
+        p = a @ centres
+        scale = float(np.sqrt(abs(np.linalg.det(a[:2, :2]))))
+        return np.column_stack(
+            [p[0] / p[2], p[1] / p[2], (b[:, 2] - b[:, 0]) * scale, (b[:, 3] - b[:, 1]) * scale]
+        )
+
+
+@dataclass(frozen=True)
+class Merge:
+    """One tracklet joined to another.
+
+    Attributes:
+        kept: The id that stays (the chain's first tracklet).
+        merged: The id that became ``kept``.
+        distance: Their row-frame distance in mean box sizes.
+        gap_frames: Frames between the end of the earlier tracklet and the start of the later one.
+    """
+
+    kept: int
+    merged: int
+    distance: float
+    gap_frames: int
+
+
+@dataclass(frozen=True)
+class StitchResult:
+    """What stitching decided.
+
+    Attributes:
+        final_id: Each tracklet id's final id (its own where it was not merged).
+        merges: Every merge, in the order of the chains.
+        tracks_before: Tracklet ids given.
+        tracks_after: Distinct final ids.
+    """
+
+    final_id: dict[int, int]
+    merges: list[Merge]
+    tracks_before: int
+    tracks_after: int
+
+
+@dataclass
+class _Tracklet:
+    id: int
+    first: int
+    last: int
+    position: FloatArray  # median row-frame [xc, yc, w, h]
+    frames: set[int]
+
+
+def _tracklets(
+    frames: NDArray[np.int64], ids: NDArray[np.int64], boxes: FloatArray, row: RowFrame
+) -> list[_Tracklet]:
+    out = []
+    for tid in np.unique(ids):
+        sel = np.flatnonzero(ids == tid)
+        pos = np.vstack([row.to_row(int(frames[i]), boxes[i]) for i in sel])
+        fs = frames[sel]
+        out.append(
+            _Tracklet(int(tid), int(fs.min()), int(fs.max()), np.median(pos, axis=0), set(fs.tolist()))
+        )
+    return out
+
+
+def stitch(
+    frames: NDArray[np.int64],
+    ids: NDArray[np.int64],
+    boxes: FloatArray,
+    row: RowFrame,
+    max_distance: float = 1.0,
+    max_size_ratio: float = 2.0,
+) -> StitchResult:
+    """Join the tracklets that are one bunch.
+
+    Args:
+        frames: (N,) 0-based frame of each matched box (coasting boxes left out).
+        ids: (N,) track id of each box.
+        boxes: (N, 4) [x1, y1, x2, y2] in that frame's pixels.
+        row: The recording's row frame (one :meth:`RowFrame.add` per frame).
+        max_distance: Largest row-frame distance between two tracklets' median centres, in mean box
+            sizes (width and height each), for them to be one bunch.
+        max_size_ratio: Largest ratio of their row-frame widths (and heights).
+
+    Returns:
+        The final id of every tracklet and the merges.
+
+    Raises:
+        InputError: The arrays do not fit, or a frame has no motion in ``row``.
+    """
+    frames = np.asarray(frames, dtype=np.int64).reshape(-1)
+    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if not len(frames) == len(ids) == len(boxes):
+        raise InputError("frames, ids and boxes must have one entry per box")
+    if len(frames) and (frames.min() < 0 or frames.max() >= len(row)):
+        raise InputError(f"a box's frame is outside the row frame's {len(row)} frames")
+    tracklets = _tracklets(frames, ids, boxes, row)
+    n = len(tracklets)
+    big = 1e9
+    cost = np.full((n, n), big)
+    for a, ta in enumerate(tracklets):
+        for b, tb in enumerate(tracklets):
+            if tb.first <= ta.last:  # b must start after a has ended
+                continue
+            size = (ta.position[2:] + tb.position[2:]) / 2
+            ratio = tb.position[2:] / np.maximum(ta.position[2:], 1e-9)
+            if np.any(ratio > max_size_ratio) or np.any(ratio < 1 / max_size_ratio):
+                continue
+            d = float(np.linalg.norm((ta.position[:2] - tb.position[:2]) / np.maximum(size, 1e-9)))
+            if d < max_distance:
+                cost[a, b] = d
+    parent = list(range(n))
+    members = {i: set(t.frames) for i, t in enumerate(tracklets)}
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    links = []
+    if n:
+        rows_, cols = linear_sum_assignment(cost)
+        links = sorted(
+            (
+                (float(cost[a, b]), int(a), int(b))
+                for a, b in zip(rows_, cols, strict=True)
+                if cost[a, b] < big
+            ),
+            key=lambda x: tracklets[x[1]].first,
+        )
+    merges = []
+    for d, a, b in links:
+        ra, rb = root(a), root(b)
+        if ra == rb or members[ra] & members[rb]:  # never two boxes of one bunch in one frame
+            continue
+        parent[rb] = ra
+        members[ra] |= members.pop(rb)
+        merges.append(Merge(tracklets[ra].id, tracklets[b].id, d, tracklets[b].first - tracklets[a].last))
+    final = {t.id: tracklets[root(i)].id for i, t in enumerate(tracklets)}
+    return StitchResult(final, merges, n, len(set(final.values())))
