@@ -51,15 +51,15 @@ class RowFrame:
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
         self._to_row.append(inverse)
 
-    def to_row(self, frame: int, boxes: FloatArray) -> FloatArray:
-        """Boxes [x1, y1, x2, y2] of 0-based ``frame`` as row-frame [xc, yc, w, h]."""
-        a = self._to_row[frame]
+    def to_row(self, frame: int | NDArray[np.int64], boxes: FloatArray) -> FloatArray:
+        """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-        centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, np.ones(len(b))])
-        p = a @ centres
-        scale = float(np.sqrt(abs(np.linalg.det(a[:2, :2]))))
+        a = np.stack(self._to_row)[np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))]
+        centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, np.ones(len(b))], axis=1)
+        p = np.einsum("nij,nj->ni", a, centres)
+        scale = np.sqrt(np.abs(np.linalg.det(a[:, :2, :2])))
         return np.column_stack(
-            [p[0] / p[2], p[1] / p[2], (b[:, 2] - b[:, 0]) * scale, (b[:, 3] - b[:, 1]) * scale]
+            [p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], (b[:, 2] - b[:, 0]) * scale, (b[:, 3] - b[:, 1]) * scale]
         )
 
 
@@ -110,12 +110,14 @@ def _tracklets(
     frames: NDArray[np.int64], ids: NDArray[np.int64], boxes: FloatArray, row: RowFrame
 ) -> list[_Tracklet]:
     out = []
+    positions = row.to_row(frames, boxes) if len(frames) else np.zeros((0, 4))
     for tid in np.unique(ids):
         sel = np.flatnonzero(ids == tid)
-        pos = np.vstack([row.to_row(int(frames[i]), boxes[i]) for i in sel])
         fs = frames[sel]
         out.append(
-            _Tracklet(int(tid), int(fs.min()), int(fs.max()), np.median(pos, axis=0), set(fs.tolist()))
+            _Tracklet(
+                int(tid), int(fs.min()), int(fs.max()), np.median(positions[sel], axis=0), set(fs.tolist())
+            )
         )
     return out
 
@@ -156,17 +158,17 @@ def stitch(
     n = len(tracklets)
     big = 1e9
     cost = np.full((n, n), big)
-    for a, ta in enumerate(tracklets):
-        for b, tb in enumerate(tracklets):
-            if tb.first <= ta.last:  # b must start after a has ended
-                continue
-            size = (ta.position[2:] + tb.position[2:]) / 2
-            ratio = tb.position[2:] / np.maximum(ta.position[2:], 1e-9)
-            if np.any(ratio > max_size_ratio) or np.any(ratio < 1 / max_size_ratio):
-                continue
-            d = float(np.linalg.norm((ta.position[:2] - tb.position[:2]) / np.maximum(size, 1e-9)))
-            if d < max_distance:
-                cost[a, b] = d
+    if n:
+        pos = np.array([t.position for t in tracklets])  # (n, 4) row-frame [xc, yc, w, h]
+        first = np.array([t.first for t in tracklets])
+        last = np.array([t.last for t in tracklets])
+        size = (pos[:, None, 2:] + pos[None, :, 2:]) / 2  # [a, b] mean size
+        ratio = pos[None, :, 2:] / np.maximum(pos[:, None, 2:], 1e-9)  # b's size over a's
+        d = np.linalg.norm((pos[:, None, :2] - pos[None, :, :2]) / np.maximum(size, 1e-9), axis=2)
+        ok = first[None, :] > last[:, None]  # b starts after a has ended
+        ok &= np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
+        ok &= d < max_distance
+        cost[ok] = d[ok]
     parent = list(range(n))
     members = {i: set(t.frames) for i, t in enumerate(tracklets)}
 
