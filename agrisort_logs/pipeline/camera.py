@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from agrisort_logs.count import HeldTracks
 from agrisort_logs.detect import DetectionSource, FileDetections, Frame, TopicDetections, valid_detections
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
 from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessage
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
 from agrisort_logs.write.outputs import CameraTopics
 from agrisort_logs.write.summary import CameraSummary
-from tracker import AgriSORT, TrackerConfig, Tracks
+from tracker import AgriSORT, StitchResult, TrackerConfig, Tracks
 
 __all__ = ["Camera", "Cameras"]
 
@@ -48,6 +50,8 @@ class Camera:
             tracks_topic=self.topics.tracks,
         )
         self.earlier: dict[int, tuple[int, int]] = {}  # tracker frame index -> (frame index, stamp)
+        self.held: HeldTracks | None = None  # the tracks held for the offline stitching pass
+        self.stitched: StitchResult | None = None
 
     def on_image(self, msg: RawMessage, img: ImageMessage) -> None:
         """Take a new image message; it waits in the detection source."""
@@ -108,7 +112,10 @@ class Camera:
     def finish(self, path: Path) -> CameraSummary:
         """The camera's summary, with the tracker's and the source's counts; warns about the pairing."""
         s = self.summary
-        s.tracks = self.tracker.track_count
+        s.tracks = s.tracks_before_stitching = self.tracker.track_count
+        if self.stitched is not None:
+            s.tracks -= len(self.stitched.merges)
+            s.merges = [asdict(m) for m in self.stitched.merges]
         s.motion_failures = self.tracker.motion_failures
         s.frames_without_detections = self.source.frames_without_detections
         s.pairing = self.source.pairing()

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from agrisort_logs import __version__
+from agrisort_logs.count import HeldFrame, HeldTracks
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
@@ -95,7 +96,11 @@ class _Run:
         self.outputs = RunOutputs(self.rec, self.out_dir, self.store, self.name)
         try:
             self.outputs.start([c.topics for c in self.cams.all])
+            if opts.config.offline_stitch:
+                for i, cam in enumerate(self.cams.all):
+                    cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool")
             self._loop()
+            self._write_held()
             t0 = time.perf_counter()
             self.outputs.commit()
             tm["write"] += time.perf_counter() - t0
@@ -183,13 +188,50 @@ class _Run:
         tracks = cam.track(self.rec.path, frame, decoded)
         t1 = time.perf_counter()
         self.timings["track"] += t1 - t0
-        self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
         d = frame.detections
-        cam.summary.track_rows += self.outputs.tables.add_frame(
-            cam.info.topic, frame.index, frame.stamp_ns, tracks, cam.earlier, (d.boxes, d.scores, d.class_ids)
-        )
+        tables = self.outputs.tables
+        if cam.held is not None:  # the ids are final only after the stitching pass: written then
+            earlier = {
+                b.frame_index: cam.earlier[b.frame_index]
+                for b in tracks.backfill
+                if b.frame_index in cam.earlier
+            }
+            cam.held.add(
+                HeldFrame(frame.index, frame.log_time, frame.stamp_ns, frame.frame_id, tracks, earlier)
+            )
+            tables.add_detections(
+                cam.info.topic, frame.index, frame.stamp_ns, (d.boxes, d.scores, d.class_ids)
+            )
+            tables.add_motion(cam.info.topic, frame.index, frame.stamp_ns, tracks)
+        else:
+            self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
+            cam.summary.track_rows += tables.add_frame(
+                cam.info.topic,
+                frame.index,
+                frame.stamp_ns,
+                tracks,
+                cam.earlier,
+                (d.boxes, d.scores, d.class_ids),
+            )
         cam.forget_old_frames()
         self.timings["write"] += time.perf_counter() - t1
+
+    def _write_held(self) -> None:
+        """Stitch each camera's held tracks and write their messages and rows with the final ids."""
+        for cam in self.cams.all:
+            if cam.held is None:
+                continue
+            t0 = time.perf_counter()
+            cam.stitched = cam.held.stitch(self.opts.config)
+            t1 = time.perf_counter()
+            self.timings["stitch"] = self.timings.get("stitch", 0.0) + t1 - t0
+            for h in cam.held.replay(cam.stitched):
+                self.outputs.add_frame(cam.topics, h.log_time, h.stamp_ns, h.frame_id, h.tracks)
+                cam.summary.track_rows += self.outputs.tables.add_tracks(
+                    cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier
+                )
+            cam.held.close()
+            self.timings["write"] += time.perf_counter() - t1
 
     def _summary(self) -> ProcessSummary:
         rec = self.rec

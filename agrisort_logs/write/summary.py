@@ -35,6 +35,8 @@ class CameraSummary:
     motion_failures: int = 0
     detections_dropped: dict[str, int] = field(default_factory=dict)
     pairing: dict[str, Any] = field(default_factory=dict)
+    tracks_before_stitching: int = 0
+    merges: list[dict[str, Any]] = field(default_factory=list)
 
 
 @dataclass

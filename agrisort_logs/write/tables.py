@@ -175,6 +175,20 @@ class TrackTables:
         Returns:
             The number of track rows added.
         """
+        m = self.add_tracks(image_topic, frame_index, stamp_ns, tracks, earlier)
+        self.add_detections(image_topic, frame_index, stamp_ns, detections)
+        self.add_motion(image_topic, frame_index, stamp_ns, tracks)
+        return m
+
+    def add_tracks(
+        self,
+        image_topic: str,
+        frame_index: int,
+        stamp_ns: int,
+        tracks: Tracks,
+        earlier: dict[int, tuple[int, int]],
+    ) -> int:
+        """Add one frame's track rows (and its backfilled boxes); returns how many."""
         n = len(tracks)
         xywh = xyxy_to_xywh(tracks.boxes)
         fi = [frame_index] * n
@@ -211,6 +225,16 @@ class TrackTables:
             score=sc,
             state=state,
         )
+        return m
+
+    def add_detections(
+        self,
+        image_topic: str,
+        frame_index: int,
+        stamp_ns: int,
+        detections: tuple[NDArray[np.float64], NDArray[np.float64], list[str]],
+    ) -> None:
+        """Add one frame's detections rows."""
         boxes, scores, class_ids = detections
         k = len(scores)
         if k:
@@ -227,10 +251,9 @@ class TrackTables:
                 score=scores.tolist(),
                 class_id=list(class_ids) if len(class_ids) == k else ["grape"] * k,
             )
-        self._motion(image_topic, frame_index, stamp_ns, tracks)
-        return m
 
-    def _motion(self, image_topic: str, frame_index: int, stamp_ns: int, tracks: Tracks) -> None:
+    def add_motion(self, image_topic: str, frame_index: int, stamp_ns: int, tracks: Tracks) -> None:
+        """Add one frame's camera-motion row."""
         cam = tracks.motion
         terms = np.asarray(cam.matrix, dtype=np.float64).reshape(9).tolist()
         self.motion.append(

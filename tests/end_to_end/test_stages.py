@@ -55,7 +55,12 @@ def test_stages_by_hand_give_the_tracks_of_process(demo_seq: Path, tmp_path: Pat
     summary = process_recording(rec_path, tmp_path / "out", ProcessOptions(fast_decode=False))
     table = pq.read_table(summary.outputs["tracks"]).to_pydict()
     current = list(zip(table["frame_index"], table["track_id"], strict=True))
-    assert tracker.track_count == summary.cameras[0].tracks > 0
+    cam = summary.cameras[0]
+    assert tracker.track_count == cam.tracks_before_stitching > 0
+    # 5. the counting stage: process stitches the tracklets of one bunch; its merges say which became which
+    final = {m["merged"]: m["kept"] for m in cam.merges}
+    assert cam.tracks == tracker.track_count - len(final)
     # process also writes each confirmed track's earlier (backfilled) boxes; the per-frame reports agree
-    assert set(rows) <= set(current)
+    assert {(f, final.get(i, i)) for f, i in rows} <= set(current)
     assert len(set(np.array(rows)[:, 1])) == tracker.track_count
+    assert len(set(table["track_id"])) == cam.tracks
