@@ -107,7 +107,9 @@ class HeldTracks:
     def _final(self, t: Tracks, final: dict[int, int]) -> Tracks:
         ids = np.array([final.get(int(i), int(i)) for i in t.ids], np.int64)
         keys = t.frame_index * _KEY + ids
-        taken = np.isin(keys, self._matched) & t.coasting  # a coasting tail where its bunch is matched
+        at = np.minimum(np.searchsorted(self._matched, keys), max(len(self._matched) - 1, 0))
+        present = (self._matched[at] == keys) if len(self._matched) else np.zeros(len(keys), bool)
+        taken = present & t.coasting  # a coasting tail where its bunch is matched in this frame
         keep = ~taken
         seen: set[int] = set()
         for j in np.flatnonzero(keep):
