@@ -5,23 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from recordings import FOXY_VISION_MSGS
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from agrisort_logs.recording import MessageDecoder, TopicInfo
 from agrisort_logs.rosmsgs import DETECTIONS_TYPE, decode_detections, encode_detections, make_typestore
-
-# vision_msgs 3.x (ROS 2 Foxy/Galactic): BoundingBox2D.center is a geometry_msgs/Pose2D.
-FOXY_VISION_MSGS = {
-    "vision_msgs/msg/Detection2DArray": "std_msgs/Header header\nDetection2D[] detections\n",
-    "vision_msgs/msg/Detection2D": (
-        "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox2D bbox\nstring id\n"
-    ),
-    "vision_msgs/msg/ObjectHypothesisWithPose": (
-        "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n"
-    ),
-    "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
-    "vision_msgs/msg/BoundingBox2D": "geometry_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n",
-}
 
 
 def _foxy_message() -> tuple[bytes, bytes]:

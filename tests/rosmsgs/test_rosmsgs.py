@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from recordings import FOXY_VISION_MSGS
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from agrisort_logs import rosmsgs
@@ -384,20 +385,6 @@ def test_detections_bad_input(kwargs: dict[str, Any], match: str) -> None:
     args.update(kwargs)
     with pytest.raises(MessageError, match=match):
         encode_detections(**args)
-
-
-# vision_msgs 3.x (ROS 2 Foxy/Galactic): BoundingBox2D.center is a geometry_msgs/Pose2D.
-FOXY_VISION_MSGS = {
-    "vision_msgs/msg/Detection2DArray": "std_msgs/Header header\nDetection2D[] detections\n",
-    "vision_msgs/msg/Detection2D": (
-        "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox2D bbox\nstring id\n"
-    ),
-    "vision_msgs/msg/ObjectHypothesisWithPose": (
-        "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n"
-    ),
-    "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
-    "vision_msgs/msg/BoundingBox2D": "geometry_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n",
-}
 
 
 def test_decode_detections_foxy_layout_from_a_real_typestore() -> None:
