@@ -54,10 +54,14 @@ class RowFrame:
     def to_row(self, frame: int | NDArray[np.int64], boxes: FloatArray) -> FloatArray:
         """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-        a = np.stack(self._to_row)[np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))]
+        f = np.asarray(frame, dtype=np.int64)
+        if f.ndim == 0:
+            a = np.broadcast_to(self._to_row[int(f)], (len(b), 3, 3))
+        else:
+            a = np.stack([self._to_row[int(i)] for i in f]) if len(f) else np.zeros((0, 3, 3))
         centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, np.ones(len(b))], axis=1)
         p = np.einsum("nij,nj->ni", a, centres)
-        scale = np.sqrt(np.abs(np.linalg.det(a[:, :2, :2])))
+        scale = np.sqrt(np.abs(np.linalg.det(a[:, :2, :2]))) if len(b) else np.zeros(0)
         return np.column_stack(
             [p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], (b[:, 2] - b[:, 0]) * scale, (b[:, 3] - b[:, 1]) * scale]
         )

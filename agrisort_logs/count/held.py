@@ -51,12 +51,13 @@ class HeldTracks:
 
     Args:
         spool: A file to spool to (in the run's staging folder; removed by :meth:`close`).
+        row: The camera's row frame, which the caller extends by one frame before each :meth:`add`.
     """
 
-    def __init__(self, spool: Path) -> None:
+    def __init__(self, spool: Path, row: RowFrame) -> None:
         self.spool = spool
         self._fh: BinaryIO | None = spool.open("wb")
-        self.row = RowFrame()
+        self.row = row
         self._frames: list[NDArray[np.int64]] = []  # tracker frame index of each matched box
         self._ids: list[NDArray[np.int64]] = []
         self._boxes: list[NDArray[np.float32]] = []
@@ -65,7 +66,6 @@ class HeldTracks:
     def add(self, held: HeldFrame) -> None:
         """Spool one tracked frame and keep its matched boxes for stitching."""
         t = held.tracks
-        self.row.add(t.motion.matrix)
         k = t.frame_index
         matched = ~t.coasting
         frames = [

@@ -14,7 +14,7 @@ from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessa
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
 from agrisort_logs.write.outputs import CameraTopics
 from agrisort_logs.write.summary import CameraSummary
-from tracker import AgriSORT, StitchResult, TrackerConfig, Tracks
+from tracker import AgriSORT, RowFrame, StitchResult, TrackerConfig, Tracks
 
 __all__ = ["Camera", "Cameras"]
 
@@ -50,6 +50,7 @@ class Camera:
             tracks_topic=self.topics.tracks,
         )
         self.earlier: dict[int, tuple[int, int]] = {}  # tracker frame index -> (frame index, stamp)
+        self.row = RowFrame()  # every tracked frame's transform to the row frame
         self.held: HeldTracks | None = None  # the tracks held for the offline stitching pass
         self.stitched: StitchResult | None = None
 
@@ -87,6 +88,7 @@ class Camera:
         )
         s.frames_decoded += 1
         s.detections += len(d.scores)
+        self.row.add(tracks.motion.matrix)
         return tracks
 
     def _dropped(self, path: Path, frame: Frame, dropped: dict[str, int]) -> None:

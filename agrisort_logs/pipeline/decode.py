@@ -10,7 +10,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from agrisort_logs.detect import Frame
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.pipeline.camera import Camera
-from agrisort_logs.recording.imagedecode import decode_image, jpeg_size, reduction_for
+from agrisort_logs.recording.imagedecode import decode_image, flush_stderr, jpeg_size, reduction_for
 from agrisort_logs.recording.images import DecodedFrame, ImageMessage
 
 __all__ = ["DecodeQueue", "decode_for_tracking"]
@@ -76,9 +76,10 @@ class DecodeQueue:
             self._finish_one()
 
     def close(self) -> None:
-        """Stop the workers (frames not handed on are dropped)."""
+        """Stop the workers (frames not handed on are dropped) and pass on the decoders' stderr."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
+        flush_stderr()
 
     def _finish_one(self) -> None:
         cam, frame, fut = self._inflight.popleft()

@@ -98,7 +98,7 @@ class _Run:
             self.outputs.start([c.topics for c in self.cams.all])
             if opts.config.offline_stitch:
                 for i, cam in enumerate(self.cams.all):
-                    cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool")
+                    cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool", cam.row)
             self._loop()
             self._write_held()
             t0 = time.perf_counter()
@@ -212,6 +212,7 @@ class _Run:
                 tracks,
                 cam.earlier,
                 (d.boxes, d.scores, d.class_ids),
+                cam.row,
             )
         cam.forget_old_frames()
         self.timings["write"] += time.perf_counter() - t1
@@ -228,7 +229,7 @@ class _Run:
             for h in cam.held.replay(cam.stitched):
                 self.outputs.add_frame(cam.topics, h.log_time, h.stamp_ns, h.frame_id, h.tracks)
                 cam.summary.track_rows += self.outputs.tables.add_tracks(
-                    cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier
+                    cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier, cam.row
                 )
             cam.held.close()
             self.timings["write"] += time.perf_counter() - t1

@@ -22,7 +22,7 @@ from agrisort_logs.mot import (
     read_detections,
     write_results,
 )
-from agrisort_logs.recording.imagedecode import decode_encoded
+from agrisort_logs.recording.imagedecode import decode_encoded, flush_stderr
 from tracker import AgriSORT, Merge, TrackerConfig, Tracks
 from tracker.base import MotionSource
 from tracker.boxes import xyxy_to_xywh
@@ -127,6 +127,7 @@ def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uin
             continue
         run.decode_seconds += time.perf_counter() - t0
         yield img
+    flush_stderr()
 
 
 def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:

@@ -16,6 +16,7 @@ logged by another thread) is passed on to the real stderr afterwards.
 
 from __future__ import annotations
 
+import atexit
 import os
 import re
 import struct
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.recording.images import BAYER_TO_BGR, DEPTH, DecodedFrame, ImageMessage, image_kind
 
-__all__ = ["compressed_size", "decode_encoded", "decode_image", "jpeg_size", "reduction_for"]
+__all__ = ["compressed_size", "decode_encoded", "decode_image", "flush_stderr", "jpeg_size", "reduction_for"]
 
 
 def jpeg_size(data: bytes | NDArray[np.uint8]) -> tuple[int, int] | None:
@@ -186,6 +187,15 @@ class _StderrCapture:
         _write_stderr(_DECODER_LINE.sub(b"", text))
         return out, complaint
 
+    def flush(self) -> None:
+        """Pass on what other threads wrote during the last decode and that landed after it was read."""
+        with self._lock:
+            if self._sink is None or self._pid != os.getpid():
+                return
+            text = self._new_output(self._sink.fileno())
+        if text:
+            _write_stderr(_DECODER_LINE.sub(b"", text))
+
 
 def _write_stderr(data: bytes) -> None:
     """Write what others wrote to stderr during a decode to the real stderr."""
@@ -198,6 +208,17 @@ def _write_stderr(data: bytes) -> None:
 
 
 _CAPTURE = _StderrCapture()
+"""The one capture of the process: file descriptor 2 is the whole process's, so its lock must be too."""
+atexit.register(_CAPTURE.flush)
+
+
+def flush_stderr() -> None:
+    """Pass on any line another thread wrote to stderr while the last image was being decoded.
+
+    Such a line normally goes out with the next decode's; the pipelines call this when their last frame
+    is decoded, and it runs at exit too.
+    """
+    _CAPTURE.flush()
 
 
 def decode_encoded(data: bytes, flag: int) -> NDArray[np.uint8]:

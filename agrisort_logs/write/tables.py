@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.errors import OutputError
 from agrisort_logs.files import temp_beside
-from tracker import Tracks
+from tracker import RowFrame, Tracks
 from tracker.boxes import xyxy_to_xywh
 
 __all__ = [
@@ -44,8 +44,18 @@ _KEY = [
     pa.field("frame_index", pa.int64()),
     pa.field("stamp_ns", pa.int64()),
 ]
-TRACKS_SCHEMA = pa.schema([*_KEY, pa.field("track_id", pa.int64()), *_BOX, pa.field("state", pa.string())])
-"""tracks.parquet: x, y, w, h in pixels with a top-left origin; state is ``matched`` or ``coasting``."""
+TRACKS_SCHEMA = pa.schema(
+    [
+        *_KEY,
+        pa.field("track_id", pa.int64()),
+        *_BOX,
+        pa.field("state", pa.string()),
+        pa.field("row_x", pa.float32()),
+        pa.field("row_y", pa.float32()),
+    ]
+)
+"""tracks.parquet: x, y, w, h in pixels with a top-left origin; state is ``matched`` or ``coasting``; row_x,
+row_y: the box centre in the row frame (the camera's first frame's pixels, through the chained motion)."""
 DETECTIONS_SCHEMA = pa.schema([*_KEY, *_BOX, pa.field("class_id", pa.string())])
 """detections.parquet: the detections the tracker was given."""
 MOTION_TERMS = tuple(f"m{r}{c}" for r in range(3) for c in range(3))
@@ -160,6 +170,7 @@ class TrackTables:
         tracks: Tracks,
         earlier: dict[int, tuple[int, int]],
         detections: tuple[NDArray[np.float64], NDArray[np.float64], list[str]],
+        row: RowFrame,
     ) -> int:
         """Add one tracked frame's rows to the three tables.
 
@@ -171,11 +182,12 @@ class TrackTables:
             earlier: (frame index, stamp) of each earlier tracker frame index, for the backfilled boxes
                 (a box whose frame is no longer known is left out).
             detections: The boxes [x1, y1, x2, y2], scores and class ids the tracker was given.
+            row: The camera's row frame, up to this frame (for row_x, row_y).
 
         Returns:
             The number of track rows added.
         """
-        m = self.add_tracks(image_topic, frame_index, stamp_ns, tracks, earlier)
+        m = self.add_tracks(image_topic, frame_index, stamp_ns, tracks, earlier, row)
         self.add_detections(image_topic, frame_index, stamp_ns, detections)
         self.add_motion(image_topic, frame_index, stamp_ns, tracks)
         return m
@@ -187,10 +199,13 @@ class TrackTables:
         stamp_ns: int,
         tracks: Tracks,
         earlier: dict[int, tuple[int, int]],
+        row: RowFrame,
     ) -> int:
         """Add one frame's track rows (and its backfilled boxes); returns how many."""
         n = len(tracks)
         xywh = xyxy_to_xywh(tracks.boxes)
+        placed = row.to_row(tracks.frame_index, tracks.boxes)
+        rx, ry = placed[:, 0].tolist(), placed[:, 1].tolist()
         fi = [frame_index] * n
         st = [stamp_ns] * n
         ids = tracks.ids.tolist()
@@ -202,6 +217,9 @@ class TrackTables:
             if where is None:
                 continue
             box = xyxy_to_xywh(bf.box.reshape(1, 4))[0]
+            rxy = row.to_row(bf.frame_index, bf.box)[0]
+            rx.append(float(rxy[0]))
+            ry.append(float(rxy[1]))
             fi.append(where[0])
             st.append(where[1])
             ids.append(bf.track_id)
@@ -224,6 +242,8 @@ class TrackTables:
             h=hs,
             score=sc,
             state=state,
+            row_x=rx,
+            row_y=ry,
         )
         return m
 

@@ -71,6 +71,7 @@ TRACK_COLUMNS = [
     "score",
     "state",
 ]
+ROW_COLUMNS = ["row_x", "row_y"]  # the box centre in the row frame
 DET_COLUMNS = ["recording", "image_topic", "frame_index", "stamp_ns", "x", "y", "w", "h", "score", "class_id"]
 
 
@@ -220,10 +221,10 @@ def check_run(
         assert [t for t, _ in anns] == img_times
 
     # the tables
-    assert table.column_names == TRACK_COLUMNS
+    assert table.column_names == TRACK_COLUMNS + ROW_COLUMNS
     types = dict(zip(table.column_names, table.schema.types, strict=True))
     assert all(pa.types.is_int64(types[c]) for c in ("frame_index", "stamp_ns", "track_id"))
-    assert all(pa.types.is_floating(types[c]) for c in ("x", "y", "w", "h", "score"))
+    assert all(pa.types.is_floating(types[c]) for c in ("x", "y", "w", "h", "score", "row_x", "row_y"))
     assert all(pa.types.is_string(types[c]) for c in ("recording", "image_topic", "state"))
     assert table.num_rows == cam.track_rows > 0
     assert set(d["state"]) <= {"matched", "coasting"} and "matched" in d["state"]

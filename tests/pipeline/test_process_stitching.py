@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -52,3 +53,31 @@ def test_the_paper_preset_stays_causal(demo_seq: Path, tmp_path: Path) -> None:
     cam = summary.cameras[0]
     assert cam.merges == [] and cam.tracks == cam.tracks_before_stitching
     assert "stitch" not in summary.timings_s
+
+
+def test_row_positions_are_the_true_world_positions(demo_seq: Path, tmp_path: Path) -> None:
+    """row_x, row_y: each box centre carried into the first frame's pixels by the chained motion, which
+    the true chained motion of the demo row (camera/homographies.txt) confirms."""
+    rec = sequence_to_recording(demo_seq, tmp_path / "row.mcap").path
+    summary = process_recording(rec, tmp_path / "out")
+    t = pq.read_table(summary.outputs["tracks"]).to_pydict()
+    truth = np.loadtxt(demo_seq / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
+    chain = [np.eye(3)]
+    for m in truth[1:]:
+        chain.append(m @ chain[-1])
+    to_first = [np.linalg.inv(c) for c in chain]
+    err = []
+    for f, x, y, w, h, rx, ry, state in zip(
+        t["frame_index"], t["x"], t["y"], t["w"], t["h"], t["row_x"], t["row_y"], t["state"], strict=True
+    ):
+        if state != "matched":
+            continue
+        p = to_first[f] @ np.array([x + w / 2, y + h / 2, 1.0])
+        err.append(np.hypot(p[0] / p[2] - rx, p[1] / p[2] - ry))
+    assert np.median(err) < 5.0  # the estimated row frame follows the true one (drift included)
+    per_id: dict[int, list[tuple[float, float]]] = {}
+    for i, rx, ry, state in zip(t["track_id"], t["row_x"], t["row_y"], t["state"], strict=True):
+        if state == "matched":
+            per_id.setdefault(i, []).append((rx, ry))
+    spread = [np.median(np.linalg.norm(np.array(v) - np.median(v, axis=0), axis=1)) for v in per_id.values()]
+    assert np.median(spread) < 10.0  # a static bunch stays in one place of the row frame

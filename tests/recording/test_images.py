@@ -30,7 +30,13 @@ from recordings import (
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
-from agrisort_logs.recording.imagedecode import compressed_size, decode_image, jpeg_size, reduction_for
+from agrisort_logs.recording.imagedecode import (
+    compressed_size,
+    decode_image,
+    flush_stderr,
+    jpeg_size,
+    reduction_for,
+)
 from agrisort_logs.recording.images import COLOR, DEPTH, GREY, ImageMessage, image_kind, image_message
 from converters.recording import sequence_to_recording
 
@@ -409,6 +415,7 @@ def test_decoding_on_threads_while_another_writes_to_stderr(
         stop.set()
         t.join()
     assert verdicts == [k % 5 != 2 for k in range(40)]
+    flush_stderr()  # what the writer wrote just as the last decode gave fd 2 back
     err = capfd.readouterr().err
     assert sorted(err.splitlines(keepends=True)) == sorted(written)
 
