@@ -93,7 +93,7 @@ def load_frames(info: SequenceInfo) -> list[np.ndarray]:
 Runner = Callable[[SequenceInfo, list[np.ndarray], dict[int, FrameDetections]], tuple[list, float]]
 
 
-def ours(preset: str, cmc: str = "lk-affine") -> Runner:
+def ours(preset: str, cmc: str = "lk-affine", motions_out: dict[str, list] | None = None) -> Runner:
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
     ) -> tuple[list, float]:
@@ -109,6 +109,8 @@ def ours(preset: str, cmc: str = "lk-affine") -> Runner:
             spent += time.perf_counter() - t0
             rows.extend(tracks_to_rows(tracks))
             motions.append(tracks.motion.matrix)
+        if motions_out is not None:
+            motions_out[info.name] = motions
         if config.offline_stitch:  # the offline pass is part of the default preset, timed with it
             t0 = time.perf_counter()
             rows, _ = stitch_rows(rows, motions, config)
@@ -188,7 +190,11 @@ def main() -> None:
 
     render(args.shared, args.cache, args.spec)
     infos = [read_sequence_info(s) for s in find_sequences([args.cache])]
-    runners: dict[str, Runner] = {"AgriSORT default": ours("default"), "AgriSORT paper": ours("paper")}
+    motions: dict[str, list] = {}  # the default preset's per-frame camera motion, for the row-frame drift
+    runners: dict[str, Runner] = {
+        "AgriSORT default": ours("default", motions_out=motions),
+        "AgriSORT paper": ours("paper"),
+    }
     if args.all_cmc:
         for m in CMC_METHODS[1:4]:
             runners[f"AgriSORT default ({m})"] = ours("default", m)
@@ -253,6 +259,40 @@ def main() -> None:
     for m, (errs, spent, failed, n) in cmc.items():
         e = np.array(errs)
         print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
+    print_drift(infos, motions)
+
+
+def row_frame_drift(estimated: list[np.ndarray], truth: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Per frame, the mean distance (first-frame pixels) between where the estimated and the true chained
+    motion put a 17x10 grid of the frame's points in the row frame (the first frame)."""
+    xs, ys = np.meshgrid(np.linspace(0, width, 17), np.linspace(0, height, 10))
+    pts = np.stack([xs.ravel(), ys.ravel(), np.ones(xs.size)])
+    est, true = np.eye(3), np.eye(3)
+    out = []
+    for k, (m, t) in enumerate(zip(estimated, truth, strict=True)):
+        if k:
+            est, true = m @ est, t @ true
+        a, b = np.linalg.inv(est) @ pts, np.linalg.inv(true) @ pts
+        out.append(float(np.mean(np.hypot(a[0] / a[2] - b[0] / b[2], a[1] / a[2] - b[1] / b[2]))))
+    return np.array(out)
+
+
+def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> None:
+    print(
+        "\nRow-frame drift of the default preset's chained camera motion against the chained "
+        "camera/homographies.txt (mean over a 17x10 grid, in first-frame pixels)\n"
+    )
+    print("| sequence | frames | median px | p95 px | max px | last frame px |")
+    print("|---|---|---|---|---|---|")
+    for info in infos:
+        if info.name not in motions:
+            continue
+        truth = np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
+        d = row_frame_drift(motions[info.name], truth, info.width, info.height)
+        print(
+            f"| {info.name} | {len(d)} | {np.median(d):.1f} | {np.percentile(d, 95):.1f} | {d.max():.1f} "
+            f"| {d[-1]:.1f} |"
+        )
 
 
 if __name__ == "__main__":
