@@ -65,6 +65,8 @@ class HeldTracks:
 
     def add(self, held: HeldFrame) -> None:
         """Spool one tracked frame and keep its matched boxes for stitching."""
+        if self._fh is None:
+            raise ValueError(f"{self.spool}: already replayed")
         t = held.tracks
         k = t.frame_index
         matched = ~t.coasting
@@ -79,8 +81,6 @@ class HeldTracks:
         bf = np.array([b.box for b in t.backfill], np.float32).reshape(-1, 4)
         self._boxes.extend([t.boxes[matched].astype(np.float32), bf])
         self._tracker_frames += 1
-        if self._fh is None:
-            raise ValueError(f"{self.spool}: already replayed")
         pickle.dump(held, self._fh, protocol=pickle.HIGHEST_PROTOCOL)
 
     def stitch(self, config: TrackerConfig) -> StitchResult:

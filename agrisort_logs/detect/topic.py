@@ -71,10 +71,6 @@ class TopicDetections(DetectionSource):
         """``topic <name>``."""
         return f"topic {self.topic}"
 
-    def push_frame(self, frame: Frame) -> None:
-        """Hold a new frame until its detections are settled."""
-        super().push_frame(frame)
-
     def push_detections(self, stamp_ns: int, detections: Detections, log_time: int) -> None:
         """Keep a message until its frame is settled (stamp 0: paired in order)."""
         self.messages += 1

@@ -190,29 +190,18 @@ class _Run:
         self.timings["track"] += t1 - t0
         d = frame.detections
         tables = self.outputs.tables
+        tables.add_detections(cam.info.topic, frame.index, frame.stamp_ns, (d.boxes, d.scores, d.class_ids))
+        tables.add_motion(cam.info.topic, frame.index, frame.stamp_ns, tracks)
         if cam.held is not None:  # the ids are final only after the stitching pass: written then
-            earlier = {
-                b.frame_index: cam.earlier[b.frame_index]
-                for b in tracks.backfill
-                if b.frame_index in cam.earlier
-            }
+            backfilled = {b.frame_index for b in tracks.backfill}
+            earlier = {k: cam.earlier[k] for k in backfilled if k in cam.earlier}
             cam.held.add(
                 HeldFrame(frame.index, frame.log_time, frame.stamp_ns, frame.frame_id, tracks, earlier)
             )
-            tables.add_detections(
-                cam.info.topic, frame.index, frame.stamp_ns, (d.boxes, d.scores, d.class_ids)
-            )
-            tables.add_motion(cam.info.topic, frame.index, frame.stamp_ns, tracks)
         else:
             self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
-            cam.summary.track_rows += tables.add_frame(
-                cam.info.topic,
-                frame.index,
-                frame.stamp_ns,
-                tracks,
-                cam.earlier,
-                (d.boxes, d.scores, d.class_ids),
-                cam.row,
+            cam.summary.track_rows += tables.add_tracks(
+                cam.info.topic, frame.index, frame.stamp_ns, tracks, cam.earlier, cam.row
             )
         cam.forget_old_frames()
         self.timings["write"] += time.perf_counter() - t1

@@ -51,7 +51,7 @@ class MessageDecoder:
         base = Stores.ROS1_NOETIC if ros_version == 1 else Stores.ROS2_HUMBLE
         self._base = base
         self.store: Typestore = store if store is not None else get_typestore(base)
-        self._carried = set(self._packages()[0]) | set(self._packages()[1])
+        self._carried = {name for defs in self._packages() for name in defs}
         self._ready: dict[int, tuple[Typestore, str]] = {}
 
     def _packages(self) -> tuple[Mapping[str, str], Mapping[str, str]]:

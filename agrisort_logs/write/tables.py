@@ -162,36 +162,6 @@ class TrackTables:
         """The three table writers."""
         return [self.tracks, self.detections, self.motion]
 
-    def add_frame(
-        self,
-        image_topic: str,
-        frame_index: int,
-        stamp_ns: int,
-        tracks: Tracks,
-        earlier: dict[int, tuple[int, int]],
-        detections: tuple[NDArray[np.float64], NDArray[np.float64], list[str]],
-        row: RowFrame,
-    ) -> int:
-        """Add one tracked frame's rows to the three tables.
-
-        Args:
-            image_topic: The camera.
-            frame_index: The frame's index in image order.
-            stamp_ns: Its header stamp.
-            tracks: What the tracker reported for it; its backfilled boxes are added too.
-            earlier: (frame index, stamp) of each earlier tracker frame index, for the backfilled boxes
-                (a box whose frame is no longer known is left out).
-            detections: The boxes [x1, y1, x2, y2], scores and class ids the tracker was given.
-            row: The camera's row frame, up to this frame (for row_x, row_y).
-
-        Returns:
-            The number of track rows added.
-        """
-        m = self.add_tracks(image_topic, frame_index, stamp_ns, tracks, earlier, row)
-        self.add_detections(image_topic, frame_index, stamp_ns, detections)
-        self.add_motion(image_topic, frame_index, stamp_ns, tracks)
-        return m
-
     def add_tracks(
         self,
         image_topic: str,
@@ -201,7 +171,17 @@ class TrackTables:
         earlier: dict[int, tuple[int, int]],
         row: RowFrame,
     ) -> int:
-        """Add one frame's track rows (and its backfilled boxes); returns how many."""
+        """Add one frame's track rows and its backfilled boxes; returns how many.
+
+        Args:
+            image_topic: The camera.
+            frame_index: The frame's index in image order.
+            stamp_ns: Its header stamp.
+            tracks: What the tracker reported for it (its ids final).
+            earlier: (frame index, stamp) of each earlier tracker frame index, for the backfilled boxes
+                (a box whose frame is no longer known is left out).
+            row: The camera's row frame, up to this frame (for row_x, row_y).
+        """
         n = len(tracks)
         xywh = xyxy_to_xywh(tracks.boxes)
         placed = row.to_row(tracks.frame_index, tracks.boxes)
