@@ -40,6 +40,7 @@ from agrisort_logs.mot import (  # noqa: E402
     write_results,
 )
 from agrisort_logs.pipeline.sequence import tracks_to_rows  # noqa: E402
+from benchmarks.breakdown import print_table, sequence_breakdown  # noqa: E402
 from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
 
 DEFAULT_CACHE = (
@@ -93,7 +94,15 @@ def load_frames(info: SequenceInfo) -> list[np.ndarray]:
 Runner = Callable[[SequenceInfo, list[np.ndarray], dict[int, FrameDetections]], tuple[list, float]]
 
 
-def ours(preset: str, cmc: str = "lk-affine", motions_out: dict[str, list] | None = None) -> Runner:
+def ours(
+    preset: str,
+    cmc: str = "lk-affine",
+    motions_out: dict[str, list] | None = None,
+    stitch_out: dict[str, tuple[int, float]] | None = None,
+) -> Runner:
+    """Run an AgriSORT preset; ``motions_out`` and ``stitch_out`` collect, per sequence, every frame's
+    camera motion and (tracks before stitching, the stitching's seconds)."""
+
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
     ) -> tuple[list, float]:
@@ -113,8 +122,10 @@ def ours(preset: str, cmc: str = "lk-affine", motions_out: dict[str, list] | Non
             motions_out[info.name] = motions
         if config.offline_stitch:  # the offline pass is part of the default preset, timed with it
             t0 = time.perf_counter()
-            rows, _ = stitch_rows(rows, motions, config)
+            rows, stitched = stitch_rows(rows, motions, config, (info.width, info.height))
             spent += time.perf_counter() - t0
+            if stitch_out is not None:
+                stitch_out[info.name] = (stitched.tracks_before, time.perf_counter() - t0)
         return rows, spent
 
     return run
@@ -191,8 +202,9 @@ def main() -> None:
     render(args.shared, args.cache, args.spec)
     infos = [read_sequence_info(s) for s in find_sequences([args.cache])]
     motions: dict[str, list] = {}  # the default preset's per-frame camera motion, for the row-frame drift
+    stitching: dict[str, tuple[int, float]] = {}
     runners: dict[str, Runner] = {
-        "AgriSORT default": ours("default", motions_out=motions),
+        "AgriSORT default": ours("default", motions_out=motions, stitch_out=stitching),
         "AgriSORT paper": ours("paper"),
     }
     if args.all_cmc:
@@ -259,7 +271,8 @@ def main() -> None:
     for m, (errs, spent, failed, n) in cmc.items():
         e = np.array(errs)
         print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
-    print_drift(infos, motions)
+    drift = print_drift(infos, motions)
+    print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching)
 
 
 def row_frame_drift(estimated: list[np.ndarray], truth: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -277,11 +290,45 @@ def row_frame_drift(estimated: list[np.ndarray], truth: np.ndarray, width: int, 
     return np.array(out)
 
 
-def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> None:
+def print_breakdown(
+    infos: list[SequenceInfo],
+    results: Path,
+    drift: dict[str, np.ndarray],
+    stitching: dict[str, tuple[int, float]],
+) -> None:
+    """The default preset's count explained per sequence (benchmarks/breakdown.py), with its drift and
+    the stitching pass's own time."""
+    items = [sequence_breakdown(i.path, results / f"{i.name}.txt") for i in infos]
+    frames = {i.name: i.length for i in infos}
+    before = {n: str(b) for n, (b, _) in stitching.items()}
+    before["all"] = str(sum(b for b, _ in stitching.values()))
+    ms = {n: f"{s * 1e3:.1f}" for n, (_, s) in stitching.items()}
+    ms["all"] = f"{sum(s for _, s in stitching.values()) * 1e3:.1f}"
+    per_frame = {n: f"{s * 1e6 / frames[n]:.0f}" for n, (_, s) in stitching.items()}
+    med = {n: f"{np.median(d):.1f}" for n, d in drift.items()}
+    print(
+        "\nThe default preset's count explained (each track id belongs to the bunch it matched, IoU >= 0.5, "
+        "in "
+        "most of its frames; splits: extra ids of a bunch; merges: ids over more than one bunch; false: ids "
+        "that matched none; missed: bunches no id belongs to; final ids - GT = splits + false - missed)\n"
+    )
+    print_table(
+        items,
+        {
+            "ids before stitching": before,
+            "drift median px": med,
+            "stitching ms": ms,
+            "stitching us/frame": per_frame,
+        },
+    )
+
+
+def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> dict[str, np.ndarray]:
     print(
         "\nRow-frame drift of the default preset's chained camera motion against the chained "
         "camera/homographies.txt (mean over a 17x10 grid, in first-frame pixels)\n"
     )
+    out: dict[str, np.ndarray] = {}
     print("| sequence | frames | median px | p95 px | max px | last frame px |")
     print("|---|---|---|---|---|---|")
     for info in infos:
@@ -293,6 +340,8 @@ def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> None:
             f"| {info.name} | {len(d)} | {np.median(d):.1f} | {np.percentile(d, 95):.1f} | {d.max():.1f} "
             f"| {d[-1]:.1f} |"
         )
+        out[info.name] = d
+    return out
 
 
 if __name__ == "__main__":

@@ -27,21 +27,29 @@ class RowFrame:
     """Chains frame-to-frame camera motion into each frame's transform to the row frame (frame 0's pixels).
 
     Feed every frame's previous -> current 3x3 matrix in order with :meth:`add` (the first frame's is
-    ignored: it has no previous frame).
+    ignored: it has no previous frame), with the frame's image size where it is known, so that stitching
+    can tell a box cut by the image border from a whole one.
     """
 
     def __init__(self) -> None:
         self._to_frame: FloatArray = np.eye(3)
         self._to_row: list[FloatArray] = []
+        self._sizes: list[tuple[float, float]] = []  # (width, height); inf where unknown
 
     def __len__(self) -> int:
         return len(self._to_row)
 
-    def add(self, motion: FloatArray) -> None:
-        """Append the next frame's motion (previous frame's pixels -> this frame's)."""
+    def add(self, motion: FloatArray, image_size: tuple[int, int] | None = None) -> None:
+        """Append the next frame's motion (previous frame's pixels -> this frame's).
+
+        Args:
+            motion: The 3x3 matrix.
+            image_size: The frame's (width, height), where known.
+        """
         m = np.asarray(motion, dtype=np.float64)
         if m.shape != (3, 3) or not np.all(np.isfinite(m)):
             raise InputError("motion must be a finite 3x3 matrix")
+        self._sizes.append((float(image_size[0]), float(image_size[1])) if image_size else (np.inf, np.inf))
         if self._to_row:
             self._to_frame = m @ self._to_frame
         try:
@@ -50,6 +58,22 @@ class RowFrame:
             inverse = self._to_row[-1] if self._to_row else np.eye(3)
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
         self._to_row.append(inverse)
+
+    def at_border(
+        self, frame: int | NDArray[np.int64], boxes: FloatArray, margin: float = 2.0
+    ) -> NDArray[np.bool_]:
+        """Whether each box [x1, y1, x2, y2] of its 0-based ``frame`` touches the image border (is cut)."""
+        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        if not len(b):
+            return np.zeros(0, bool)
+        f = np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))
+        size = np.array(self._sizes, dtype=np.float64).reshape(-1, 2)[f]
+        return (
+            (b[:, 0] <= margin)
+            | (b[:, 1] <= margin)
+            | (b[:, 2] >= size[:, 0] - margin)
+            | (b[:, 3] >= size[:, 1] - margin)
+        )
 
     def to_row(self, frame: int | NDArray[np.int64], boxes: FloatArray) -> FloatArray:
         """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
@@ -106,8 +130,9 @@ class _Tracklet:
     id: int
     first: int
     last: int
-    position: FloatArray  # median row-frame [xc, yc, w, h]
+    position: FloatArray  # median row-frame [xc, yc, w, h] of its whole boxes (of all, where none is)
     frames: set[int]
+    cut: bool  # every box touched the image border: position and size are those of a part
 
 
 def _tracklets(
@@ -115,13 +140,14 @@ def _tracklets(
 ) -> list[_Tracklet]:
     out = []
     positions = row.to_row(frames, boxes) if len(frames) else np.zeros((0, 4))
+    border = row.at_border(frames, boxes)
     for tid in np.unique(ids):
         sel = np.flatnonzero(ids == tid)
+        whole = sel[~border[sel]]
         fs = frames[sel]
+        position = np.median(positions[whole if len(whole) else sel], axis=0)
         out.append(
-            _Tracklet(
-                int(tid), int(fs.min()), int(fs.max()), np.median(positions[sel], axis=0), set(fs.tolist())
-            )
+            _Tracklet(int(tid), int(fs.min()), int(fs.max()), position, set(fs.tolist()), not len(whole))
         )
     return out
 
@@ -142,7 +168,10 @@ def stitch(
         boxes: (N, 4) [x1, y1, x2, y2] in that frame's pixels.
         row: The recording's row frame (one :meth:`RowFrame.add` per frame).
         max_distance: Largest row-frame distance between two tracklets' median centres, in mean box
-            sizes (width and height each), for them to be one bunch.
+            sizes (width and height each), for them to be one bunch. A tracklet's position is the median
+            of its boxes that the image border does not cut; one seen only cut is a part of its bunch:
+            its distance to another is in the larger of their sizes, and it may be smaller than a whole
+            one by any ratio (not larger).
         max_size_ratio: Largest ratio of their row-frame widths (and heights).
 
     Returns:
@@ -166,12 +195,26 @@ def stitch(
         pos = np.array([t.position for t in tracklets])  # (n, 4) row-frame [xc, yc, w, h]
         first = np.array([t.first for t in tracklets])
         last = np.array([t.last for t in tracklets])
-        size = (pos[:, None, 2:] + pos[None, :, 2:]) / 2  # [a, b] mean size
+        cut = np.array([t.cut for t in tracklets])
+        part = cut[:, None] | cut[None, :]  # [a, b] one of them is only a part of its bunch
+        size = np.where(
+            part[:, :, None],
+            np.maximum(pos[:, None, 2:], pos[None, :, 2:]),
+            (pos[:, None, 2:] + pos[None, :, 2:]) / 2,
+        )  # [a, b] the size their distance is measured in
         ratio = pos[None, :, 2:] / np.maximum(pos[:, None, 2:], 1e-9)  # b's size over a's
         d = np.linalg.norm((pos[:, None, :2] - pos[None, :, :2]) / np.maximum(size, 1e-9), axis=2)
-        ok = first[None, :] > last[:, None]  # b starts after a has ended
-        ok &= np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
+        # a -> b: b starts after a does (a world-memory tracklet can span b's frames, with gaps where b
+        # was seen); never two tracklets matched in one frame
+        ok = first[None, :] > first[:, None]
+        sizes_ok = np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
+        sizes_ok |= cut[None, :] & ~cut[:, None] & np.all(ratio <= max_size_ratio, axis=2)  # b a part of a
+        sizes_ok |= cut[:, None] & ~cut[None, :] & np.all(ratio >= 1 / max_size_ratio, axis=2)  # a of b
+        ok &= sizes_ok
         ok &= d < max_distance
+        for a, b in zip(*np.nonzero(ok), strict=True):
+            if last[a] >= first[b] and tracklets[a].frames & tracklets[b].frames:
+                ok[a, b] = False
         cost[ok] = d[ok]
     parent = list(range(n))
     members = {i: set(t.frames) for i, t in enumerate(tracklets)}

@@ -15,7 +15,10 @@ __all__ = ["stitch_rows"]
 
 
 def stitch_rows(
-    rows: Sequence[ResultRow], motions: Sequence[NDArray[np.float64]], config: TrackerConfig
+    rows: Sequence[ResultRow],
+    motions: Sequence[NDArray[np.float64]],
+    config: TrackerConfig,
+    image_size: tuple[int, int] | None = None,
 ) -> tuple[list[ResultRow], StitchResult]:
     """Give the rows of tracklets that are one bunch one id (:func:`tracker.stitch.stitch`).
 
@@ -23,6 +26,7 @@ def stitch_rows(
         rows: MOT result rows (1-based frame, id, x, y, w, h, score); a score of 0 is a coasting box.
         motions: Every frame's camera motion (previous -> current 3x3), in frame order.
         config: ``stitch_distance`` and ``stitch_size_ratio`` are used.
+        image_size: The frames' (width, height), so that boxes cut by the image border are told apart.
 
     Returns:
         The rows with final ids (one row per id and frame: a matched box wins over a coasting one),
@@ -30,7 +34,7 @@ def stitch_rows(
     """
     row = RowFrame()
     for m in motions:
-        row.add(m)
+        row.add(m, image_size)
     arr = np.array([r[:6] for r in rows], dtype=np.float64).reshape(-1, 6)
     scores = np.array([r[6] for r in rows], dtype=np.float64)
     matched = scores > 0

@@ -88,7 +88,7 @@ class Camera:
         )
         s.frames_decoded += 1
         s.detections += len(d.scores)
-        self.row.add(tracks.motion.matrix)
+        self.row.add(tracks.motion.matrix, (decoded.width, decoded.height))
         return tracks
 
     def _dropped(self, path: Path, frame: Frame, dropped: dict[str, int]) -> None:

@@ -208,7 +208,9 @@ def track_sequence(
     run.tracks_before_stitching = run.tracks
     if config.offline_stitch:
         t0 = time.perf_counter()
-        run.rows, stitched = stitch_rows(run.rows, [m.matrix for m in run.motion], config)
+        run.rows, stitched = stitch_rows(
+            run.rows, [m.matrix for m in run.motion], config, (info.width, info.height)
+        )
         run.stitch_seconds = time.perf_counter() - t0
         run.tracks = stitched.tracks_after
         run.merges = stitched.merges

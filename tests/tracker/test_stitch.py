@@ -8,11 +8,11 @@ import pytest
 from tracker import InputError, RowFrame, stitch
 
 
-def _pan(frames: int, dx: float) -> RowFrame:
-    """A camera panning so that the scene moves ``dx`` px per frame in the image."""
+def _pan(frames: int, dx: float, size: tuple[int, int] | None = None) -> RowFrame:
+    """A camera panning so that the scene moves ``dx`` px per frame in the image (``size``: the image's)."""
     row = RowFrame()
     for _ in range(frames):
-        row.add(np.array([[1.0, 0.0, dx], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+        row.add(np.array([[1.0, 0.0, dx], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), size)
     return row
 
 
@@ -21,6 +21,11 @@ def _seen(
 ) -> list[tuple[int, int, list[float]]]:
     """A static bunch at row-frame x, seen in ``frames`` under the pan (its image x moves by dx a frame)."""
     return [(k, tid, [x + dx * k, 100.0, x + dx * k + size, 100.0 + size]) for k in frames]
+
+
+def _cut(boxes: list[tuple[int, int, list[float]]], width: float) -> list[tuple[int, int, list[float]]]:
+    """The boxes as an image ``width`` px wide shows them: cut at its left and right borders."""
+    return [(k, t, [max(b[0], 0.0), b[1], min(b[2], width), b[3]]) for k, t, b in boxes]
 
 
 def _run(boxes: list[tuple[int, int, list[float]]], row: RowFrame) -> dict[int, int]:
@@ -69,6 +74,49 @@ CASES = [
 @pytest.mark.parametrize(("boxes", "expected"), CASES)
 def test_stitch(boxes: list[tuple[int, int, list[float]]], expected: dict[int, int]) -> None:
     assert _run(boxes, _pan(80, DX)) == expected
+
+
+# A 640 px wide image: bunch 1 (row x 200-260) is whole in frames 0-19 and leaves at the left border in
+# frames 41-51.
+WIDTH = 640
+BORDER_CASES = [
+    pytest.param(
+        # remembered across frames 0-79 with a gap, while a second tracklet had it in frames 30-39
+        _seen(1, [*range(0, 10), *range(70, 80)], 300, DX) + _seen(2, range(30, 40), 303, DX),
+        {1: 1, 2: 1},
+        id="within-a-remembered-tracklets-gap",
+    ),
+    pytest.param(
+        # the camera comes back (image x grows again): seen only cut at the left border, a 25 px part
+        _seen(1, range(0, 20), 200, DX) + [(k, 2, [0.0, 100.0, 25.0, 160.0]) for k in range(60, 66)],
+        {1: 1, 2: 2},  # its centre is a box from the whole one's: too far unless it is a part
+        id="part-far-from-a-neighbour",
+    ),
+    pytest.param(
+        _seen(1, range(0, 20), 200, DX) + _cut(_seen(2, range(48, 52), 200, DX), WIDTH),  # 20 to 5 px wide
+        {1: 1, 2: 1},
+        id="a-part-at-the-border-joins-its-bunch",
+    ),
+    pytest.param(
+        _cut(_seen(1, range(40, 44), 200, DX), WIDTH)
+        + _cut(_seen(2, range(45, 48), 200, DX, size=200.0), WIDTH),
+        {1: 1, 2: 2},
+        id="two-parts-of-different-sizes",
+    ),
+]
+
+
+@pytest.mark.parametrize(("boxes", "expected"), BORDER_CASES)
+def test_stitch_at_the_border(boxes: list[tuple[int, int, list[float]]], expected: dict[int, int]) -> None:
+    assert _run(boxes, _pan(80, DX, (WIDTH, 480))) == expected
+
+
+def test_border_edges() -> None:
+    row = _pan(2, 0.0, (WIDTH, 480))
+    boxes = np.array([[0, 10, 50, 60], [10, 10, 50, 60], [600, 400, 640, 480]], dtype=float)
+    assert row.at_border(1, boxes).tolist() == [True, False, True]
+    # without the image size only the left and top borders are known
+    assert _pan(2, 0.0).at_border(1, boxes).tolist() == [True, False, False]
 
 
 def test_merges_are_recorded() -> None:
