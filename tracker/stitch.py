@@ -152,6 +152,14 @@ def _tracklets(
     return out
 
 
+def _iou(a: FloatArray, b: FloatArray) -> float:
+    """IoU of two [xc, yc, w, h] boxes."""
+    iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
+    ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
+    inter = max(iw, 0.0) * max(ih, 0.0)
+    return float(inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-9))
+
+
 def stitch(
     frames: NDArray[np.int64],
     ids: NDArray[np.int64],
@@ -159,6 +167,7 @@ def stitch(
     row: RowFrame,
     max_distance: float = 1.0,
     max_size_ratio: float = 2.0,
+    overlap_iou: float = 0.2,
 ) -> StitchResult:
     """Join the tracklets that are one bunch.
 
@@ -173,6 +182,8 @@ def stitch(
             its distance to another is in the larger of their sizes, and it may be smaller than a whole
             one by any ratio (not larger).
         max_size_ratio: Largest ratio of their row-frame widths (and heights).
+        overlap_iou: Smallest row-frame IoU of two whole tracklets alive at the same time (one remembered
+            across the other's frames) for them to be one bunch; the tracker's own ``iou_threshold``.
 
     Returns:
         The final id of every tracklet and the merges.
@@ -213,7 +224,13 @@ def stitch(
         ok &= sizes_ok
         ok &= d < max_distance
         for a, b in zip(*np.nonzero(ok), strict=True):
-            if last[a] >= first[b] and tracklets[a].frames & tracklets[b].frames:
+            if last[a] < first[b]:
+                continue
+            # alive at the same time: never matched in one frame, and (seen without drift between them)
+            # their boxes must overlap as a track and its detection do
+            if tracklets[a].frames & tracklets[b].frames or (
+                not part[a, b] and _iou(pos[a], pos[b]) < overlap_iou
+            ):
                 ok[a, b] = False
         cost[ok] = d[ok]
     parent = list(range(n))

@@ -88,7 +88,15 @@ class HeldTracks:
         frames = np.concatenate(self._frames) if self._frames else np.zeros(0, np.int64)
         ids = np.concatenate(self._ids) if self._ids else np.zeros(0, np.int64)
         boxes = np.concatenate(self._boxes).astype(np.float64) if self._boxes else np.zeros((0, 4))
-        result = stitch(frames, ids, boxes, self.row, config.stitch_distance, config.stitch_size_ratio)
+        result = stitch(
+            frames,
+            ids,
+            boxes,
+            self.row,
+            config.stitch_distance,
+            config.stitch_size_ratio,
+            config.iou_threshold,
+        )
         finals = np.array([result.final_id.get(int(i), int(i)) for i in ids], np.int64)
         self._matched = np.unique(frames * _KEY + finals)
         return result

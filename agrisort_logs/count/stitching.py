@@ -25,7 +25,7 @@ def stitch_rows(
     Args:
         rows: MOT result rows (1-based frame, id, x, y, w, h, score); a score of 0 is a coasting box.
         motions: Every frame's camera motion (previous -> current 3x3), in frame order.
-        config: ``stitch_distance`` and ``stitch_size_ratio`` are used.
+        config: ``stitch_distance``, ``stitch_size_ratio`` and ``iou_threshold`` are used.
         image_size: The frames' (width, height), so that boxes cut by the image border are told apart.
 
     Returns:
@@ -45,6 +45,7 @@ def stitch_rows(
         row,
         config.stitch_distance,
         config.stitch_size_ratio,
+        config.iou_threshold,
     )
     best: dict[tuple[int, int], ResultRow] = {}
     for f, i, x, y, w, h, s in rows:

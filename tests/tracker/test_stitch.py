@@ -87,6 +87,13 @@ BORDER_CASES = [
         id="within-a-remembered-tracklets-gap",
     ),
     pytest.param(
+        # a neighbour just below, seen in that gap: near (0.8 box sizes) but their boxes barely overlap
+        _seen(1, [*range(0, 10), *range(70, 80)], 300, DX)
+        + [(k, 2, [b[0], b[1] + 50, b[2], b[3] + 50]) for k, _, b in _seen(2, range(30, 40), 300, DX)],
+        {1: 1, 2: 2},
+        id="a-neighbour-in-a-remembered-tracklets-gap",
+    ),
+    pytest.param(
         # the camera comes back (image x grows again): seen only cut at the left border, a 25 px part
         _seen(1, range(0, 20), 200, DX) + [(k, 2, [0.0, 100.0, 25.0, 160.0]) for k in range(60, 66)],
         {1: 1, 2: 2},  # its centre is a box from the whole one's: too far unless it is a part
