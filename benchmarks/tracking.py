@@ -78,7 +78,7 @@ def render(shared: Path, cache: Path, spec: Path | None = None) -> None:
 
 def slug(name: str) -> str:
     """A tracker's name as a folder name."""
-    return name.replace(" ", "_").replace("(", "").replace(")", "")
+    return name.replace(", ", "_").replace(" ", "_").replace("(", "").replace(")", "")
 
 
 def load_frames(info: SequenceInfo) -> list[np.ndarray]:
@@ -99,9 +99,11 @@ def ours(
     cmc: str = "lk-affine",
     motions_out: dict[str, list] | None = None,
     stitch_out: dict[str, tuple[int, float]] | None = None,
+    true_motion: bool = False,
 ) -> Runner:
     """Run an AgriSORT preset; ``motions_out`` and ``stitch_out`` collect, per sequence, every frame's
-    camera motion and (tracks before stitching, the stitching's seconds)."""
+    camera motion and (tracks before stitching, the stitching's seconds). ``true_motion``: an oracle
+    given camera/homographies.txt instead of estimating (what perfect re-registration could give)."""
 
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
@@ -111,10 +113,18 @@ def ours(
         rows: list = []
         motions = []
         spent = 0.0
+        truth = _truth(info) if true_motion else None
         for k, frame in enumerate(frames, start=1):
             d = dets.get(k, FrameDetections.empty())
             t0 = time.perf_counter()
-            tracks = tracker.update(d.boxes, d.scores, frame, timestamp=(k - 1) / info.frame_rate)
+            tracks = tracker.update(
+                d.boxes,
+                d.scores,
+                None if truth is not None else frame,
+                timestamp=(k - 1) / info.frame_rate,
+                motion=None if truth is None else truth[k - 1],
+                image_size=(info.width, info.height),
+            )
             spent += time.perf_counter() - t0
             rows.extend(tracks_to_rows(tracks))
             motions.append(tracks.motion.matrix)
@@ -129,6 +139,11 @@ def ours(
         return rows, spent
 
     return run
+
+
+def _truth(info: SequenceInfo) -> np.ndarray:
+    """The sequence's true previous -> current camera motion per frame (camera/homographies.txt)."""
+    return np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
 
 
 def peer(name: str) -> Runner:
@@ -206,6 +221,7 @@ def main() -> None:
     runners: dict[str, Runner] = {
         "AgriSORT default": ours("default", motions_out=motions, stitch_out=stitching),
         "AgriSORT paper": ours("paper"),
+        "AgriSORT default, true motion (oracle)": ours("default", true_motion=True),
     }
     if args.all_cmc:
         for m in CMC_METHODS[1:4]:
@@ -227,7 +243,7 @@ def main() -> None:
             timing[name][0] += spent
             timing[name][1] += len(frames)
             print(f"  {info.name}: {name}: {len(frames) / spent:.1f} frames/s", file=sys.stderr, flush=True)
-        truth = np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
+        truth = _truth(info)
         for m in cmc:
             errs, spent, failed = cmc_errors(frames, truth, m)
             e0, s0, f0, n0 = cmc[m]
@@ -273,6 +289,9 @@ def main() -> None:
         print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
     drift = print_drift(infos, motions)
     print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching)
+    oracle = "AgriSORT default, true motion (oracle)"
+    print(f"\n{oracle}: the same count, the camera motion known exactly (drift 0)\n")
+    print_table([sequence_breakdown(i.path, results / slug(oracle) / f"{i.name}.txt") for i in infos])
 
 
 def row_frame_drift(estimated: list[np.ndarray], truth: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -334,7 +353,7 @@ def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> dict[str
     for info in infos:
         if info.name not in motions:
             continue
-        truth = np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:].reshape(-1, 3, 3)
+        truth = _truth(info)
         d = row_frame_drift(motions[info.name], truth, info.width, info.height)
         print(
             f"| {info.name} | {len(d)} | {np.median(d):.1f} | {np.percentile(d, 95):.1f} | {d.max():.1f} "

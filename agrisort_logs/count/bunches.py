@@ -1,0 +1,349 @@
+"""Counted bunches: one row per final track that was matched at least once, from a tracks table.
+
+:func:`build_bunches` turns a recording's ``tracks.parquet`` rows (one per box per frame, ids already
+stitched) into ``bunches.parquet`` rows (one per bunch); :func:`read_bunches` reads such a file back
+(:func:`agrisort_logs.count.yields.write_table` writes one).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+from numpy.typing import NDArray
+
+from agrisort_logs.count.errors import BunchesFileError, BunchesTableError, TracksTableError
+
+if TYPE_CHECKING:
+    from agrisort_logs.count.rowmap import RowMap
+
+__all__ = [
+    "BUNCHES_SCHEMA",
+    "build_bunches",
+    "bunch_cameras",
+    "conform_bunches",
+    "read_bunches",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_F32 = pa.float32()
+BUNCHES_SCHEMA = pa.schema(
+    [
+        pa.field("recording", pa.string()),
+        pa.field("image_topic", pa.string()),
+        pa.field("row_id", pa.string()),
+        pa.field("rows_spanned", pa.list_(pa.string())),
+        pa.field("spans_rows", pa.bool_()),
+        pa.field("track_id", pa.int64()),
+        pa.field("first_stamp_ns", pa.int64()),
+        pa.field("last_stamp_ns", pa.int64()),
+        pa.field("frames_seen", pa.int64()),
+        pa.field("mean_score", _F32),
+        pa.field("best_frame_index", pa.int64()),
+        pa.field("best_stamp_ns", pa.int64()),
+        pa.field("best_x", _F32),
+        pa.field("best_y", _F32),
+        pa.field("best_w", _F32),
+        pa.field("best_h", _F32),
+        pa.field("row_x", _F32),
+        pa.field("row_y", _F32),
+        pa.field("latitude", pa.float64()),
+        pa.field("longitude", pa.float64()),
+        pa.field("distance_m", _F32),
+        pa.field("width_cm", _F32),
+        pa.field("height_cm", _F32),
+        pa.field("merged_from", pa.list_(pa.int64())),
+        pa.field("side", pa.string()),
+    ]
+)
+"""bunches.parquet: one row per counted bunch (a final track id with at least one ``matched`` box).
+
+Every statistic is over the track's matched boxes (coasting boxes are predictions, not sightings):
+``first_stamp_ns``/``last_stamp_ns`` the first and last; ``frames_seen`` the distinct frames; ``mean_score``
+their mean score; ``best_*`` the highest-score box (the earliest on a tie; x, y, w, h in pixels, top-left);
+``row_x``, ``row_y`` the median row-frame box centre; ``distance_m``, ``width_cm``, ``height_cm`` the medians
+of the boxes that have a depth. ``row_id`` is the row where the bunch was best seen; ``rows_spanned`` the
+distinct rows of its boxes in the order first seen and ``spans_rows`` whether there are several.
+``latitude``/``longitude`` are the robot's position at the best box; ``merged_from`` the stitched tracklet
+ids; ``side`` the camera side (the image topic unless named). Missing data is null, never zero."""
+
+_REQUIRED: dict[str, pa.DataType] = {
+    "image_topic": pa.string(),
+    "frame_index": pa.int64(),
+    "stamp_ns": pa.int64(),
+    "track_id": pa.int64(),
+    "x": pa.float64(),
+    "y": pa.float64(),
+    "w": pa.float64(),
+    "h": pa.float64(),
+    "score": pa.float64(),
+    "state": pa.string(),
+    "row_x": pa.float64(),
+    "row_y": pa.float64(),
+}
+_OPTIONAL: dict[str, pa.DataType] = {
+    "row_id": pa.string(),
+    "latitude": pa.float64(),
+    "longitude": pa.float64(),
+    "depth_m": pa.float64(),
+    "width_cm": pa.float64(),
+    "height_cm": pa.float64(),
+}
+_NOT_NULL = ("image_topic", "frame_index", "stamp_ns", "track_id", "score", "state")
+
+
+def _cast(column: pa.ChunkedArray, name: str, kind: pa.DataType, error: type[Exception]) -> pa.ChunkedArray:
+    try:
+        return column.cast(kind)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as err:
+        raise error(f"column {name} holds {column.type}, expected {kind}") from err
+
+
+def _matched_columns(tracks: pa.Table) -> dict[str, pa.ChunkedArray]:
+    """The columns used, cast, restricted to matched boxes; an absent optional column is all-null."""
+    missing = [name for name in _REQUIRED if name not in tracks.column_names]
+    if missing:
+        raise TracksTableError(
+            f"the tracks table lacks column(s) {', '.join(missing)}; give a tracks.parquet written by "
+            "agrisort-logs process"
+        )
+    cols = {
+        name: _cast(tracks.column(name), name, kind, TracksTableError) for name, kind in _REQUIRED.items()
+    }
+    for name in _NOT_NULL:
+        if cols[name].null_count:
+            raise TracksTableError(f"column {name} of the tracks table has {cols[name].null_count} null(s)")
+    n = tracks.num_rows
+    for name, kind in _OPTIONAL.items():
+        if name in tracks.column_names:
+            cols[name] = _cast(tracks.column(name), name, kind, TracksTableError)
+        else:
+            cols[name] = pa.chunked_array([pa.nulls(n, kind)], type=kind)
+    keep = pc.equal(cols["state"], "matched")
+    return {name: col.filter(keep) for name, col in cols.items()}
+
+
+def _floats(col: pa.ChunkedArray) -> FloatArray:
+    """float64 values with NaN for nulls."""
+    return np.asarray(col.fill_null(np.nan).to_numpy(), dtype=np.float64)
+
+
+def _ints(col: pa.ChunkedArray) -> IntArray:
+    return np.asarray(col.to_numpy(), dtype=np.int64)
+
+
+def _group_median(g: IntArray, values: FloatArray, n: int) -> FloatArray:
+    """The median of each group's non-NaN values (NaN for a group without any)."""
+    out = np.full(n, np.nan)
+    ok = ~np.isnan(values)
+    gv, vv = g[ok], values[ok]
+    order = np.lexsort((vv, gv))
+    gv, vv = gv[order], vv[order]
+    counts = np.bincount(gv, minlength=n)
+    starts = np.cumsum(counts) - counts
+    has = counts > 0
+    lo = starts[has] + (counts[has] - 1) // 2
+    hi = starts[has] + counts[has] // 2
+    out[has] = (vv[lo] + vv[hi]) / 2
+    return out
+
+
+def _group_best(g: IntArray, score: FloatArray, n: int, eligible: NDArray[np.bool_]) -> IntArray:
+    """Each group's first eligible index of highest score (rows sorted by time in a group); -1 for none."""
+    s = np.where(eligible & ~np.isnan(score), score, -np.inf)
+    top = np.full(n, -np.inf)
+    np.maximum.at(top, g, s)
+    hit = np.flatnonzero(eligible & (s == top[g]))
+    out = np.full(n, -1, dtype=np.int64)
+    groups, first = np.unique(g[hit], return_index=True)
+    out[groups] = hit[first]
+    return out
+
+
+def _box_rows(
+    cols: dict[str, pa.ChunkedArray], row_map: RowMap | None, tolerance_m: float
+) -> tuple[list[str | None], FloatArray, FloatArray]:
+    """Each box's row (the row map's at its position where both are known, else its row_id), lat, lon."""
+    rows: list[str | None] = cols["row_id"].to_pylist()
+    lat, lon = _floats(cols["latitude"]), _floats(cols["longitude"])
+    known = np.flatnonzero(~np.isnan(lat) & ~np.isnan(lon))
+    if row_map is not None and len(known):
+        assigned, _, _ = row_map.assign(lat[known], lon[known], tolerance_m)
+        for i, row in zip(known.tolist(), assigned, strict=True):
+            rows[i] = row
+    return rows, lat, lon
+
+
+def _f32(values: FloatArray) -> pa.Array:
+    return pa.array(values.astype(np.float32), type=_F32, mask=np.isnan(values))
+
+
+def _f64(values: FloatArray) -> pa.Array:
+    return pa.array(values, type=pa.float64(), mask=np.isnan(values))
+
+
+def build_bunches(
+    tracks: pa.Table,
+    *,
+    recording: str,
+    row_map: RowMap | None = None,
+    gnss_tolerance_m: float = 3.0,
+    side: str | None = None,
+    merged_from: Mapping[int, Sequence[int]] | None = None,
+) -> pa.Table:
+    """Count the bunches of one recording's tracks: one row per final track id with a matched box.
+
+    A track is one bunch per camera: rows are grouped by (``image_topic``, ``track_id``). A box's row is
+    ``row_map.assign`` at its ``latitude``/``longitude`` when a row map is given and the box has both
+    (None past ``gnss_tolerance_m`` from every row: the headland), else its ``row_id``. The bunch's
+    ``row_id`` is its best box's row; when that is unknown, the row of its highest-score box that has one
+    (null when none has). The per-box columns ``row_id``, ``latitude``, ``longitude``, ``depth_m``,
+    ``width_cm`` and ``height_cm`` may be absent (read as all-null); NaN is read as null too.
+
+    Args:
+        tracks: A tracks table (:data:`agrisort_logs.write.tables.TRACKS_SCHEMA` columns, ids stitched,
+            plus any of the per-box columns above), of one recording.
+        recording: Every row's ``recording`` value (the table's own ``recording`` column is not read).
+        row_map: Row lines to place boxes by position; None uses the tables' ``row_id`` only.
+        gnss_tolerance_m: Farthest a position may be from a row line to be in that row, in metres.
+        side: Every row's ``side``; None gives each bunch its image topic.
+        merged_from: Final track id -> the tracklet ids stitched into it (written sorted); ids absent
+            from it, or all ids when None, get an empty list. It applies to every camera of the table.
+
+    Returns:
+        A :data:`BUNCHES_SCHEMA` table, sorted by image topic, first stamp and track id.
+
+    Raises:
+        TracksTableError: A required column is missing, has nulls, or has a type that cannot be cast.
+    """
+    cols = _matched_columns(tracks)
+    n_boxes = len(cols["track_id"])
+    if n_boxes == 0:
+        return BUNCHES_SCHEMA.empty_table()
+    topics_enc = cols["image_topic"].combine_chunks().dictionary_encode()
+    topic_code = np.asarray(topics_enc.indices.to_numpy(), dtype=np.int64)
+    topic_names: list[str] = topics_enc.dictionary.to_pylist()
+    tid, stamp, frame = _ints(cols["track_id"]), _ints(cols["stamp_ns"]), _ints(cols["frame_index"])
+    order = np.lexsort((frame, stamp, tid, topic_code))
+    topic_code, tid, stamp, frame = topic_code[order], tid[order], stamp[order], frame[order]
+    new = np.ones(n_boxes, dtype=bool)
+    new[1:] = (topic_code[1:] != topic_code[:-1]) | (tid[1:] != tid[:-1])
+    starts = np.flatnonzero(new)
+    g = np.cumsum(new) - 1
+    n = len(starts)
+    ends = np.append(starts[1:], n_boxes) - 1
+
+    score = _floats(cols["score"])[order]
+    box_rows, lat, lon = _box_rows(cols, row_map, gnss_tolerance_m)
+    rows = [box_rows[i] for i in order.tolist()]
+    lat, lon = lat[order], lon[order]
+    best = _group_best(g, score, n, np.ones(n_boxes, dtype=bool))
+    has_row = np.array([r is not None for r in rows], dtype=bool)
+    best_with_row = _group_best(g, score, n, has_row)
+
+    spanned: list[list[str]] = [[] for _ in range(n)]
+    for i in np.flatnonzero(has_row).tolist():
+        row = rows[i]
+        if row is not None and row not in spanned[g[i]]:
+            spanned[g[i]].append(row)
+    row_id = [
+        rows[b] if rows[b] is not None else (rows[w] if w >= 0 else None)
+        for b, w in zip(best.tolist(), best_with_row.tolist(), strict=True)
+    ]
+    frames_seen = np.unique(np.stack([g, frame]), axis=1)[0]
+    sc = np.where(np.isnan(score), 0.0, score)
+    counted = np.bincount(g, weights=~np.isnan(score), minlength=n)
+    mean_score = np.divide(
+        np.bincount(g, weights=sc, minlength=n), counted, out=np.full(n, np.nan), where=counted > 0
+    )
+    track_ids = tid[starts]
+    merged = merged_from or {}
+    box = {k: _floats(cols[k])[order][best] for k in ("x", "y", "w", "h")}
+
+    def median(name: str) -> pa.Array:
+        return _f32(_group_median(g, _floats(cols[name])[order], n))
+
+    topic = [topic_names[c] for c in topic_code[starts].tolist()]
+    table = pa.Table.from_arrays(
+        [
+            pa.array([recording] * n, type=pa.string()),
+            pa.array(topic, type=pa.string()),
+            pa.array(row_id, type=pa.string()),
+            pa.array(spanned, type=pa.list_(pa.string())),
+            pa.array([len(s) > 1 for s in spanned], type=pa.bool_()),
+            pa.array(track_ids, type=pa.int64()),
+            pa.array(stamp[starts], type=pa.int64()),
+            pa.array(stamp[ends], type=pa.int64()),
+            pa.array(np.bincount(frames_seen, minlength=n), type=pa.int64()),
+            _f32(mean_score),
+            pa.array(frame[best], type=pa.int64()),
+            pa.array(stamp[best], type=pa.int64()),
+            *(_f32(box[k]) for k in ("x", "y", "w", "h")),
+            median("row_x"),
+            median("row_y"),
+            _f64(lat[best]),
+            _f64(lon[best]),
+            median("depth_m"),
+            median("width_cm"),
+            median("height_cm"),
+            pa.array(
+                [sorted(int(t) for t in merged.get(int(i), ())) for i in track_ids.tolist()],
+                type=pa.list_(pa.int64()),
+            ),
+            pa.array([side] * n if side is not None else topic, type=pa.string()),
+        ],
+        schema=BUNCHES_SCHEMA,
+    )
+    return table.sort_by(
+        [("image_topic", "ascending"), ("first_stamp_ns", "ascending"), ("track_id", "ascending")]
+    )
+
+
+def bunch_cameras(table: pa.Table) -> set[tuple[str | None, str | None]]:
+    """The distinct (recording, image topic) pairs of a bunches table."""
+    recordings, topics = table.column("recording").to_pylist(), table.column("image_topic").to_pylist()
+    return set(zip(recordings, topics, strict=True))
+
+
+def conform_bunches(table: pa.Table) -> pa.Table:
+    """``table`` with exactly the :data:`BUNCHES_SCHEMA` columns, in order and of its types.
+
+    Extra columns are dropped; the file metadata is dropped too.
+
+    Raises:
+        BunchesTableError: A column is missing or cannot be cast to its type.
+    """
+    missing = [name for name in BUNCHES_SCHEMA.names if name not in table.column_names]
+    if missing:
+        raise BunchesTableError(
+            f"not a bunches table: it lacks column(s) {', '.join(missing)}; process the recording again"
+        )
+    cols = [_cast(table.column(f.name), f.name, f.type, BunchesTableError) for f in BUNCHES_SCHEMA]
+    return pa.Table.from_arrays(cols, schema=BUNCHES_SCHEMA)
+
+
+def read_bunches(path: Path) -> pa.Table:
+    """Read a ``bunches.parquet`` as a :data:`BUNCHES_SCHEMA` table.
+
+    Raises:
+        BunchesFileError: The file is missing, not Parquet, or not a bunches table.
+    """
+    if not path.is_file():
+        raise BunchesFileError(f"{path}: no such file; process the recording first (agrisort-logs process)")
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as err:
+        raise BunchesFileError(
+            f"{path}: cannot read as Parquet ({err}); process the recording again"
+        ) from err
+    try:
+        return conform_bunches(table)
+    except BunchesTableError as err:
+        raise BunchesFileError(f"{path}: {err}") from err
