@@ -476,3 +476,7 @@ FOXY_VISION_MSGS = {
     "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
     "vision_msgs/msg/BoundingBox2D": "geometry_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n",
 }
+
+
+OUTPUT_TABLES = ("bunches.parquet", "detections.parquet", "motion.parquet", "tracks.parquet", "yield.parquet")
+"""The Parquet files of a processed recording's folder."""

@@ -38,6 +38,7 @@ from agrisort_logs.count.held import HeldFrame, HeldTracks
 from agrisort_logs.count.rowmap import DEFAULT_MAX_GAP_NS, GnssTrack, RowMap
 from agrisort_logs.count.rows import ROWS_CSV_COLUMNS, RowTimeline, parse_time_ns, row_from_metadata
 from agrisort_logs.count.stitching import stitch_rows
+from agrisort_logs.count.walk import WalkCount, count_walk, place_boxes
 from agrisort_logs.count.yields import (
     METADATA_SETTINGS,
     METADATA_VERSION,
@@ -73,13 +74,16 @@ __all__ = [
     "RowRangesError",
     "RowTimeline",
     "TracksTableError",
+    "WalkCount",
     "box_depth_m",
     "box_size_cm",
     "build_bunches",
     "bunch_cameras",
     "conform_bunches",
+    "count_walk",
     "decode_depth",
     "parse_time_ns",
+    "place_boxes",
     "read_bunches",
     "row_from_metadata",
     "stitch_rows",

@@ -36,6 +36,7 @@ class HeldFrame:
         frame_id: Its header frame id.
         tracks: The reported tracks (final ids once replayed); backfilled boxes carry frame indexes.
         earlier: (frame index, stamp) of the backfilled boxes' frames, by tracker frame index.
+        sizes: (M, 3) depth_m, width_cm, height_cm of each reported track (NaN: unknown), or None.
     """
 
     frame_index: int
@@ -44,6 +45,7 @@ class HeldFrame:
     frame_id: str
     tracks: Tracks
     earlier: dict[int, tuple[int, int]]
+    sizes: NDArray[np.float32] | None = None
 
 
 class HeldTracks:
@@ -110,9 +112,12 @@ class HeldTracks:
         with self.spool.open("rb") as fh:
             for _ in range(self._tracker_frames):
                 held: HeldFrame = pickle.load(fh)  # our own spool, written above
-                yield replace(held, tracks=self._final(held.tracks, final))
+                tracks, order = self._final(held.tracks, final)
+                sizes = None if held.sizes is None else held.sizes[order]
+                yield replace(held, tracks=tracks, sizes=sizes)
 
-    def _final(self, t: Tracks, final: dict[int, int]) -> Tracks:
+    def _final(self, t: Tracks, final: dict[int, int]) -> tuple[Tracks, NDArray[np.intp]]:
+        """The frame's tracks with final ids, and which of the reported ones they are, in their order."""
         ids = np.array([final.get(int(i), int(i)) for i in t.ids], np.int64)
         keys = t.frame_index * _KEY + ids
         at = np.minimum(np.searchsorted(self._matched, keys), max(len(self._matched) - 1, 0))
@@ -138,7 +143,7 @@ class HeldTracks:
             coasting=t.coasting[order],
             det_index=t.det_index[order],
             backfill=backfill,
-        )
+        ), order
 
     def close(self) -> None:
         """Close and remove the spool."""

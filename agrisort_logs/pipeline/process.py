@@ -15,19 +15,22 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pyarrow.parquet as pq
+
 from agrisort_logs import __version__
-from agrisort_logs.count import HeldFrame, HeldTracks
+from agrisort_logs.count import HeldFrame, HeldTracks, count_walk, write_table
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
 from agrisort_logs.pipeline.decode import DecodeQueue
+from agrisort_logs.pipeline.sensors import RowOptions, Sensors
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import decode_detections, make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
 from tracker import TrackerConfig
 
-__all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "process_recording"]
+__all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "RowOptions", "process_recording"]
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +52,7 @@ class ProcessOptions:
         fast_decode: Decode JPEGs straight to grey at a reduced scale that still covers the camera-motion
             working width (False: full-size decode, which the estimator then shrinks).
         progress: Show a progress bar.
+        rows: Which vineyard row each part of the recording belongs to, and where its depth is.
     """
 
     image_topics: list[str] = field(default_factory=list)
@@ -61,6 +65,7 @@ class ProcessOptions:
     decode_workers: int = 1
     fast_decode: bool = True
     progress: bool = False
+    rows: RowOptions = field(default_factory=RowOptions)
 
 
 class _Run:
@@ -93,6 +98,7 @@ class _Run:
             opts.max_pending_bytes,
             round(opts.pair_tolerance_s * 1e9),
         )
+        self.sensors = Sensors(self.rec, self.decoder, opts.rows, self.cams.all[0].info.topic, self.name)
         self.outputs = RunOutputs(self.rec, self.out_dir, self.store, self.name)
         try:
             self.outputs.start([c.topics for c in self.cams.all])
@@ -105,6 +111,9 @@ class _Run:
             self.outputs.commit()
             tm["write"] += time.perf_counter() - t0
             summary = self._summary()
+            t0 = time.perf_counter()
+            self._count(summary)
+            tm["count"] = time.perf_counter() - t0
             summary.timings_s = {k: round(v, 3) for k, v in tm.items()}
             summary.timings_s["total"] = round(time.perf_counter() - t_start, 3)
             frames = sum(c.frames_decoded for c in summary.cameras)
@@ -127,12 +136,19 @@ class _Run:
         rec, tm = self.rec, self.timings
         queue = DecodeQueue(self.opts.decode_workers, self._track, tm)
         bar = _progress(self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), self.name)
+        side = self.sensors.topic_ids
         try:
             t_read = time.perf_counter()
             for msg in rec.messages():
                 self.n_read += 1
                 self.outputs.writer.copy(msg)
-                if msg.topic_id in self.cams.by_image or msg.topic_id in self.cams.by_detections:
+                if msg.topic_id in side:
+                    t0 = time.perf_counter()
+                    tm["read_copy"] += t0 - t_read
+                    self.sensors.on_message(msg)
+                    t_read = time.perf_counter()
+                    tm["deserialise"] += t_read - t0
+                elif msg.topic_id in self.cams.by_image or msg.topic_id in self.cams.by_detections:
                     t0 = time.perf_counter()
                     tm["read_copy"] += t0 - t_read
                     self._route(msg, queue)
@@ -190,18 +206,23 @@ class _Run:
         self.timings["track"] += t1 - t0
         d = frame.detections
         tables = self.outputs.tables
+        sizes = (
+            self.sensors.sizes(frame.stamp_ns, tracks.boxes, (decoded.width, decoded.height))
+            if cam is self.cams.all[0] and self.sensors.depth_topic
+            else None
+        )
         tables.add_detections(cam.info.topic, frame.index, frame.stamp_ns, (d.boxes, d.scores, d.class_ids))
         tables.add_motion(cam.info.topic, frame.index, frame.stamp_ns, tracks)
         if cam.held is not None:  # the ids are final only after the stitching pass: written then
             backfilled = {b.frame_index for b in tracks.backfill}
             earlier = {k: cam.earlier[k] for k in backfilled if k in cam.earlier}
             cam.held.add(
-                HeldFrame(frame.index, frame.log_time, frame.stamp_ns, frame.frame_id, tracks, earlier)
+                HeldFrame(frame.index, frame.log_time, frame.stamp_ns, frame.frame_id, tracks, earlier, sizes)
             )
         else:
             self.outputs.add_frame(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, tracks)
             cam.summary.track_rows += tables.add_tracks(
-                cam.info.topic, frame.index, frame.stamp_ns, tracks, cam.earlier, cam.row
+                cam.info.topic, frame.index, frame.stamp_ns, tracks, cam.earlier, cam.row, sizes
             )
         cam.forget_old_frames()
         self.timings["write"] += time.perf_counter() - t1
@@ -218,10 +239,41 @@ class _Run:
             for h in cam.held.replay(cam.stitched):
                 self.outputs.add_frame(cam.topics, h.log_time, h.stamp_ns, h.frame_id, h.tracks)
                 cam.summary.track_rows += self.outputs.tables.add_tracks(
-                    cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier, cam.row
+                    cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier, cam.row, h.sizes
                 )
             cam.held.close()
             self.timings["write"] += time.perf_counter() - t1
+
+    def _count(self, summary: ProcessSummary) -> None:
+        """The counting stage: bunches.parquet and yield.parquet from the finished tracks table."""
+        tracks = pq.read_table(self.outputs.tables.tracks.path)
+        merged: dict[str, dict[int, list[int]]] = {}
+        for cam in self.cams.all:
+            if cam.stitched is not None:
+                into = merged.setdefault(cam.info.topic, {})
+                for m in cam.stitched.merges:
+                    into.setdefault(m.kept, []).append(m.merged)
+        rows = self.opts.rows
+        walk = count_walk(
+            tracks,
+            recording=self.name,
+            timeline=self.sensors.timeline(),
+            gnss=self.sensors.gnss(),
+            row_map=self.sensors.row_map,
+            gnss_tolerance_m=rows.gnss_tolerance_m,
+            merged_from=merged,
+        )
+        settings = {"recording": str(self.rec.path), "rows": rows.as_settings(), "tracker": summary.tracker}
+        staging = self.outputs.staging
+        write_table(walk.bunches, staging / "bunches.parquet", settings)
+        write_table(walk.yield_, staging / "yield.parquet", settings)
+        summary.bunches = walk.bunches.num_rows
+        for r in walk.yield_.to_pylist():
+            if r["row_id"] is None:
+                summary.unassigned_bunches = int(r["bunches"])
+            else:
+                summary.rows[str(r["row_id"])] = int(r["bunches"])
+        summary.sensors = self.sensors.report()
 
     def _summary(self) -> ProcessSummary:
         rec = self.rec

@@ -35,6 +35,8 @@ OUTPUT_FILES = frozenset(
         "tracks.parquet",
         "detections.parquet",
         "motion.parquet",
+        "bunches.parquet",
+        "yield.parquet",
         "summary.json",
     }
 )
@@ -150,6 +152,8 @@ class RunOutputs:
             "motion": t.motion.path,
         }
         out = {k: str(self.out_dir / p.name) for k, p in files.items()}
+        out["bunches"] = str(self.out_dir / "bunches.parquet")
+        out["yield"] = str(self.out_dir / "yield.parquet")
         out["summary"] = str(self.out_dir / "summary.json")
         return out
 

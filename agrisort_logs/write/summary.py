@@ -56,6 +56,10 @@ class ProcessSummary:
     timings_s: dict[str, float] = field(default_factory=dict)
     output_name: str = ""
     output_name_reason: str = ""
+    bunches: int = 0
+    rows: dict[str, int] = field(default_factory=dict)
+    unassigned_bunches: int = 0
+    sensors: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> str:
         """The summary as indented JSON."""

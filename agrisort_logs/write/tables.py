@@ -52,10 +52,15 @@ TRACKS_SCHEMA = pa.schema(
         pa.field("state", pa.string()),
         pa.field("row_x", pa.float32()),
         pa.field("row_y", pa.float32()),
+        pa.field("depth_m", pa.float32()),
+        pa.field("width_cm", pa.float32()),
+        pa.field("height_cm", pa.float32()),
     ]
 )
 """tracks.parquet: x, y, w, h in pixels with a top-left origin; state is ``matched`` or ``coasting``; row_x,
-row_y: the box centre in the row frame (the camera's first frame's pixels, through the chained motion)."""
+row_y: the box centre in the row frame (the camera's first frame's pixels, through the chained motion);
+depth_m: the median valid depth in the box's centre (metres), width_cm, height_cm: the box's size at that
+depth through the pinhole model; null without a depth topic, or where the depth is invalid."""
 DETECTIONS_SCHEMA = pa.schema([*_KEY, *_BOX, pa.field("class_id", pa.string())])
 """detections.parquet: the detections the tracker was given."""
 MOTION_TERMS = tuple(f"m{r}{c}" for r in range(3) for c in range(3))
@@ -170,6 +175,7 @@ class TrackTables:
         tracks: Tracks,
         earlier: dict[int, tuple[int, int]],
         row: RowFrame,
+        sizes: NDArray[np.float32] | None = None,
     ) -> int:
         """Add one frame's track rows and its backfilled boxes; returns how many.
 
@@ -181,8 +187,14 @@ class TrackTables:
             earlier: (frame index, stamp) of each earlier tracker frame index, for the backfilled boxes
                 (a box whose frame is no longer known is left out).
             row: The camera's row frame, up to this frame (for row_x, row_y).
+            sizes: (M, 3) depth_m, width_cm, height_cm of each reported track, NaN where unknown (None: no
+                depth; backfilled boxes have none).
         """
         n = len(tracks)
+        size = np.full((n, 3), np.nan, np.float32) if sizes is None else np.asarray(sizes, np.float32)
+        depth: list[float | None] = [None if np.isnan(v) else float(v) for v in size[:, 0]]
+        width: list[float | None] = [None if np.isnan(v) else float(v) for v in size[:, 1]]
+        height: list[float | None] = [None if np.isnan(v) else float(v) for v in size[:, 2]]
         xywh = xyxy_to_xywh(tracks.boxes)
         placed = row.to_row(tracks.frame_index, tracks.boxes)
         rx, ry = placed[:, 0].tolist(), placed[:, 1].tolist()
@@ -209,6 +221,9 @@ class TrackTables:
             hs.append(float(box[3]))
             sc.append(bf.score)
             state.append("matched")
+            depth.append(None)
+            width.append(None)
+            height.append(None)
         m = len(ids)
         self.tracks.append(
             recording=[self.recording] * m,
@@ -224,6 +239,9 @@ class TrackTables:
             state=state,
             row_x=rx,
             row_y=ry,
+            depth_m=depth,
+            width_cm=width,
+            height_cm=height,
         )
         return m
 

@@ -64,15 +64,7 @@ def tracks(recording: str, rows: dict[str | None, int], with_depth: bool = True)
                         "height_cm": 11.0 if with_depth else None,
                     }
                 )
-    schema = pa.schema(
-        [
-            *TRACKS_SCHEMA,
-            pa.field("row_id", pa.string()),
-            pa.field("depth_m", pa.float32()),
-            pa.field("width_cm", pa.float32()),
-            pa.field("height_cm", pa.float32()),
-        ]
-    )
+    schema = pa.schema([*TRACKS_SCHEMA, pa.field("row_id", pa.string())])
     return pa.Table.from_pylist(out, schema=schema)
 
 

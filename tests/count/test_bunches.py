@@ -25,7 +25,9 @@ PER_BOX = [
     pa.field("width_cm", pa.float32()),
     pa.field("height_cm", pa.float32()),
 ]
-FULL_SCHEMA = pa.schema([*TRACKS_SCHEMA, *PER_BOX])
+FULL_SCHEMA = pa.schema([*TRACKS_SCHEMA, *(f for f in PER_BOX if f.name not in TRACKS_SCHEMA.names)])
+BARE_SCHEMA = pa.schema([f for f in TRACKS_SCHEMA if f.name not in {g.name for g in PER_BOX}])
+"""tracks.parquet as written before the per-box columns."""
 CAM = "/camera/color/image_raw"
 
 
@@ -158,9 +160,9 @@ def test_depth_and_size_medians(depths: list[float | None], expected: float | No
 
 
 def test_tracks_without_the_per_box_columns(tmp_path: Path) -> None:
-    """A tracks.parquet of exactly TRACKS_SCHEMA (written before the per-box columns) still counts."""
+    """A tracks.parquet written before the per-box columns still counts."""
     path = tmp_path / "tracks.parquet"
-    pq.write_table(table([box(1, 0), box(1, 1, 0.95), box(2, 3)], TRACKS_SCHEMA), path)
+    pq.write_table(table([box(1, 0), box(1, 1, 0.95), box(2, 3)], BARE_SCHEMA), path)
     out = build_bunches(pq.read_table(path), recording="rec")
     assert out.num_rows == 2
     for r in out.to_pylist():

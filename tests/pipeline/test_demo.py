@@ -68,6 +68,8 @@ def test_demo_command_processes_its_own_field_recording(
         "annotated.mcap",
         "tracks.parquet",
         "detections.parquet",
+        "bunches.parquet",
+        "yield.parquet",
         "motion.parquet",
         "summary.json",
     }

@@ -25,6 +25,7 @@ from recordings import (
     FRAMES,
     LEFT,
     ODD,
+    OUTPUT_TABLES,
     RIGHT,
     RIGHT_OFFSET_NS,
     SPEC,
@@ -72,6 +73,7 @@ TRACK_COLUMNS = [
     "state",
 ]
 ROW_COLUMNS = ["row_x", "row_y"]  # the box centre in the row frame
+SIZE_COLUMNS = ["depth_m", "width_cm", "height_cm"]  # from a depth topic; null without one
 DET_COLUMNS = ["recording", "image_topic", "frame_index", "stamp_ns", "x", "y", "w", "h", "score", "class_id"]
 
 
@@ -177,7 +179,7 @@ def check_run(
     """Everything a good run of a one-camera recording must show."""
     annotated = "annotated.bag" if ros1 else "annotated.mcap"
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(
-        [annotated, "detections.parquet", "motion.parquet", "summary.json", "tracks.parquet"]
+        [annotated, *OUTPUT_TABLES, "summary.json"]
     )  # and no temporary file left beside them
     cam = summary.cameras[0]
     ann_topic, trk_topic = f"{image_topic}/agrisort/annotations", f"{image_topic}/agrisort/tracks"
@@ -221,7 +223,8 @@ def check_run(
         assert [t for t, _ in anns] == img_times
 
     # the tables
-    assert table.column_names == TRACK_COLUMNS + ROW_COLUMNS
+    assert table.column_names == TRACK_COLUMNS + ROW_COLUMNS + SIZE_COLUMNS
+    assert all(table.column(c).null_count == table.num_rows for c in SIZE_COLUMNS)  # no depth topic
     types = dict(zip(table.column_names, table.schema.types, strict=True))
     assert all(pa.types.is_int64(types[c]) for c in ("frame_index", "stamp_ns", "track_id"))
     assert all(pa.types.is_floating(types[c]) for c in ("x", "y", "w", "h", "score", "row_x", "row_y"))
@@ -550,13 +553,9 @@ def test_truncated_recording_is_processed_up_to_the_cut(
     cam = summary.cameras[0]
     assert images_before_cut <= cam.frames_read < FRAMES
     assert cam.frames_decoded == cam.frames_read
-    assert sorted(p.name for p in out_dir.iterdir()) == [
-        "annotated.mcap",
-        "detections.parquet",
-        "motion.parquet",
-        "summary.json",
-        "tracks.parquet",
-    ]
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(
+        ["annotated.mcap", *OUTPUT_TABLES, "summary.json"]
+    )
     out_msgs = messages_of(out_dir / "annotated.mcap")
     assert sum(1 for tp, _, _ in out_msgs if tp == info.image_topic) == cam.frames_read
     assert sum(1 for tp, _, _ in out_msgs if tp.endswith("/agrisort/tracks")) == cam.frames_read

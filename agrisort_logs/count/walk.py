@@ -1,0 +1,96 @@
+"""One recording's count: its stitched tracks placed in rows and in the world, then bunches and yield.
+
+:func:`count_walk` takes what ``process`` wrote (the tracks table, with final ids and per-box depth) and
+what it read beside the images (the row timeline, the GNSS track), gives every box the row its moment
+belongs to and the robot's position at its stamp, and builds ``bunches.parquet`` and ``yield.parquet``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from agrisort_logs.count.bunches import BUNCHES_SCHEMA, build_bunches
+from agrisort_logs.count.rowmap import GnssTrack, RowMap
+from agrisort_logs.count.rows import RowTimeline
+from agrisort_logs.count.yields import yield_table
+
+__all__ = ["WalkCount", "count_walk", "place_boxes"]
+
+
+@dataclass(frozen=True)
+class WalkCount:
+    """The counting stage's tables for one recording.
+
+    Attributes:
+        bunches: One row per counted bunch (:data:`~agrisort_logs.count.bunches.BUNCHES_SCHEMA`).
+        yield_: One row per vineyard row (:data:`~agrisort_logs.count.yields.YIELD_SCHEMA`).
+    """
+
+    bunches: pa.Table
+    yield_: pa.Table
+
+
+def place_boxes(tracks: pa.Table, timeline: RowTimeline, gnss: GnssTrack | None) -> pa.Table:
+    """Give every box of a tracks table its row and the robot's position.
+
+    Adds ``row_id`` (``timeline`` at the box's stamp) and ``latitude``, ``longitude`` (``gnss`` at its
+    stamp; null without GNSS, or where the fixes do not reach).
+    """
+    stamps = tracks.column("stamp_ns").to_numpy(zero_copy_only=False).astype(np.int64)
+    out = tracks.append_column("row_id", pa.array(timeline.row_at(stamps), pa.string()))
+    if gnss is not None and len(gnss):
+        lat, lon = gnss.at(stamps)
+    else:
+        lat = lon = np.full(len(stamps), np.nan)
+    for name, values in (("latitude", lat), ("longitude", lon)):
+        arr = pa.array(values, pa.float64())
+        out = out.append_column(name, pc.if_else(pc.is_nan(arr), pa.scalar(None, pa.float64()), arr))
+    return out
+
+
+def count_walk(
+    tracks: pa.Table,
+    *,
+    recording: str,
+    timeline: RowTimeline,
+    gnss: GnssTrack | None = None,
+    row_map: RowMap | None = None,
+    gnss_tolerance_m: float = 3.0,
+    merged_from: Mapping[str, Mapping[int, Sequence[int]]] | None = None,
+) -> WalkCount:
+    """Count one recording's bunches per row.
+
+    Args:
+        tracks: The recording's tracks table (stitched ids), every camera.
+        recording: Its name (the tables' ``recording`` column).
+        timeline: Which row each moment belongs to.
+        gnss: The robot's fixes, where the recording has them.
+        row_map: Row lines: with ``gnss``, each bunch goes to the nearest row where it was best seen.
+        gnss_tolerance_m: Farthest a position may be from a row line to be in that row.
+        merged_from: Per image topic, final track id -> the tracklet ids stitched into it.
+
+    Returns:
+        The bunches and yield tables (each camera is a side; sides are not merged).
+    """
+    placed = place_boxes(tracks, timeline, gnss)
+    topics = pc.unique(placed.column("image_topic")).to_pylist() if placed.num_rows else []
+    parts = []
+    for topic in sorted(t for t in topics if t is not None):
+        mine = placed.filter(pc.equal(placed.column("image_topic"), topic))
+        parts.append(
+            build_bunches(
+                mine,
+                recording=recording,
+                row_map=row_map if gnss is not None else None,
+                gnss_tolerance_m=gnss_tolerance_m,
+                side=topic,
+                merged_from=(merged_from or {}).get(topic),
+            )
+        )
+    bunches = pa.concat_tables(parts) if parts else BUNCHES_SCHEMA.empty_table()
+    return WalkCount(bunches, yield_table(bunches, row_map))
