@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 from agrisort_logs.errors import AgrisortLogsError, UsageError
 from tracker import CMC_METHODS, PRESETS, TrackerConfig, TrackerError
+
+if TYPE_CHECKING:
+    from agrisort_logs.pipeline.sensors import RowOptions
 
 __all__ = [
     "USER_ERRORS",
@@ -18,6 +22,8 @@ __all__ = [
     "one_line",
     "pairs",
     "print_error",
+    "row_flags",
+    "rows_from",
     "show_progress",
     "tracking_flags",
 ]
@@ -95,3 +101,74 @@ def pairs(values: list[str], flag: str) -> dict[str, str]:
             raise UsageError(f"{flag} given twice for {key or 'the camera'}")
         out[key] = value
     return out
+
+
+def row_flags(p: argparse.ArgumentParser) -> None:
+    """The options saying which vineyard row each part of a recording belongs to, and where its depth is."""
+    g = p.add_argument_group(
+        "rows and sizes",
+        "Which row each bunch is counted in: by default one recording is one row, named after it. "
+        "--row-topic, then --rows, then --row-from-metadata, then --row-id take precedence in that order; "
+        "--gnss-topic with --row-map places each bunch on the nearest row line instead.",
+    )
+    g.add_argument("--row-id", metavar="ID", help="the row of the whole recording (default: its name)")
+    g.add_argument("--row-from-metadata", metavar="KEY", help="a metadata key holding the row id (MCAP)")
+    g.add_argument(
+        "--rows",
+        type=Path,
+        metavar="CSV",
+        help="time ranges per row: columns recording,row_id,start,end (ISO-8601 or nanoseconds)",
+    )
+    g.add_argument(
+        "--row-topic", metavar="TOPIC", help="std_msgs/String or Int32 topic whose latest value is the row"
+    )
+    g.add_argument("--gnss-topic", metavar="TOPIC", help="sensor_msgs/NavSatFix topic of the robot")
+    g.add_argument(
+        "--row-map", type=Path, metavar="GEOJSON", help="row lines (LineString features with a row_id)"
+    )
+    g.add_argument(
+        "--gnss-tolerance",
+        type=float,
+        default=3.0,
+        metavar="M",
+        help="farthest a bunch's position may be from its row line, in metres (default 3)",
+    )
+    g.add_argument(
+        "--depth-topic",
+        metavar="TOPIC",
+        help="depth aligned to the colour camera (16UC1, 32FC1, compressedDepth); default: the recording's "
+        "aligned_depth_to_color topic if any; '' for none",
+    )
+    g.add_argument(
+        "--camera-info-topic",
+        metavar="TOPIC",
+        help="the colour camera's CameraInfo (default: camera_info beside the image topic)",
+    )
+
+
+def rows_from(args: argparse.Namespace) -> RowOptions:
+    """The row options of parsed :func:`row_flags`.
+
+    Raises:
+        UsageError: A file named does not exist, or the options do not fit together.
+    """
+    from agrisort_logs.pipeline.sensors import RowOptions
+
+    for flag, path in (("--rows", args.rows), ("--row-map", args.row_map)):
+        if path is not None and not path.is_file():
+            raise UsageError(f"{flag} {path}: no such file")
+    if args.row_map is not None and not args.gnss_topic:
+        raise UsageError("--row-map needs --gnss-topic (the robot's NavSatFix topic)")
+    if not args.gnss_tolerance > 0:
+        raise UsageError(f"--gnss-tolerance must be positive, got {args.gnss_tolerance}")
+    return RowOptions(
+        row_id=args.row_id,
+        row_from_metadata=args.row_from_metadata,
+        rows_csv=args.rows,
+        row_topic=args.row_topic,
+        gnss_topic=args.gnss_topic,
+        row_map=args.row_map,
+        gnss_tolerance_m=args.gnss_tolerance,
+        depth_topic=args.depth_topic,
+        camera_info_topic=args.camera_info_topic,
+    )

@@ -13,6 +13,8 @@ from agrisort_logs.cli.common import (
     config_from,
     pairs,
     print_error,
+    row_flags,
+    rows_from,
     show_progress,
     tracking_flags,
 )
@@ -64,6 +66,7 @@ def register(sub: Any) -> None:
     )
     r.add_argument("--json", action="store_true", help="print each run's summary as JSON")
     tracking_flags(r)
+    row_flags(r)
     r.set_defaults(run=run)
 
 
@@ -92,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         detections_files={k: Path(v) for k, v in pairs(args.detections, "--detections").items()},
         config=config_from(args),
         progress=show_progress(args),
+        rows=rows_from(args),
     )
     if args.pair_tolerance_ms is not None:
         opts.pair_tolerance_s = args.pair_tolerance_ms / 1000
@@ -116,14 +120,17 @@ def run(args: argparse.Namespace) -> int:
             print(summary.to_json(), flush=True)
             continue
         if header:  # only above a first row: errors alone print no empty table
-            print("| recording | camera | frames | decoded | skipped | tracks | frames/s | truncated |")
-            print("|---|---|---|---|---|---|---|---|")
+            print(
+                "| recording | camera | frames | decoded | skipped | tracks | bunches | frames/s | truncated |"
+            )
+            print("|---|---|---|---|---|---|---|---|---|")
             header = False
         for cam in summary.cameras:
             print(
                 f"| {Path(summary.recording).name} | {cam.image_topic} | {cam.frames_read} | "
                 f"{cam.frames_decoded} | "
-                f"{cam.frames_skipped} | {cam.tracks} | {summary.timings_s.get('frames_per_s', 0):.1f} | "
+                f"{cam.frames_skipped} | {cam.tracks} | {summary.bunches} | "
+                f"{summary.timings_s.get('frames_per_s', 0):.1f} | "
                 f"{'yes' if summary.truncated else 'no'} |",
                 flush=True,
             )
