@@ -121,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
             continue
         if header:  # only above a first row: errors alone print no empty table
             print(
-                "| recording | camera | frames | decoded | skipped | tracks | bunches | frames/s | truncated |"
+                "| recording | camera | frames | decoded | skipped | tracks | bunches | frames/s "
+                "| truncated |"
             )
             print("|---|---|---|---|---|---|---|---|---|")
             header = False
