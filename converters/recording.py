@@ -10,7 +10,7 @@ there whole or not at all.
 from __future__ import annotations
 
 import heapq
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +22,7 @@ from rosbags.rosbag1 import WriterError as Rosbag1WriterError
 from rosbags.rosbag2 import WriterError as Rosbag2WriterError
 from rosbags.serde import SerdeError
 from rosbags.typesys.base import TypesysError
+from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
@@ -43,6 +44,7 @@ __all__ = [
     "IMAGE_KINDS",
     "RAW_IMAGE_TYPE",
     "RecordingInfo",
+    "SideTopic",
     "default_image_topic",
     "sequence_to_recording",
     "write_frames_recording",
@@ -64,6 +66,22 @@ _WRITE_ERRORS = (
 )
 Frame = tuple[int, NDArray[np.uint8], NDArray[np.float64], NDArray[np.float64]]
 """0-based frame index, BGR image (H, W, 3), boxes (N, 4) [x1, y1, x2, y2] in pixels, scores (N,)."""
+
+
+@dataclass(frozen=True)
+class SideTopic:
+    """A topic written beside the images (a depth camera, GNSS, a row topic...).
+
+    Attributes:
+        topic: Its name.
+        msgtype: Its message type (``pkg/msg/Type``, in the recording's type store).
+        message: ``(store, ros_version, frame index, stamp_ns)`` -> the message object to write just before
+            that frame's image, logged at its stamp, or None for none at that frame.
+    """
+
+    topic: str
+    msgtype: str
+    message: Callable[[Typestore, int, int, int], object | None]
 
 
 @dataclass(frozen=True)
@@ -132,6 +150,7 @@ def _write(
     chunk_size: int | None,
     compression: str | None,
     size_hint: tuple[int, int] = (0, 0),
+    side_topics: Sequence[SideTopic] = (),
 ) -> RecordingInfo:
     check_options(fmt, image, fps, detections_latency_ns, chunk_size, compression)
     topic = image_topic or default_image_topic(image)
@@ -151,7 +170,9 @@ def _write(
     try:
         image_ch = sink.add_output_topic(topic, messages.image_type, store)
         det_ch = sink.add_output_topic(detections_topic, DETECTIONS_TYPE, store) if detections_topic else -1
-        sequence: dict[int, int] = {image_ch: 0, det_ch: 0}
+        side_ch = [sink.add_output_topic(t.topic, t.msgtype, store) for t in side_topics]
+        sequence: dict[int, int] = dict.fromkeys([image_ch, det_ch, *side_ch], 0)
+        serialize = store.serialize_ros1 if ros_version == 1 else store.serialize_cdr
 
         def write(channel: int, log_ns: int, data: bytes) -> None:
             sink.write(channel, log_ns, data, sequence=sequence[channel])
@@ -173,6 +194,10 @@ def _write(
             while pending and pending[0][0] <= stamp:
                 t, _, det = heapq.heappop(pending)
                 write(det_ch, t, det)
+            for ch, side in zip(side_ch, side_topics, strict=True):
+                obj = side.message(store, ros_version, k, stamp)
+                if obj is not None:
+                    write(ch, stamp, bytes(serialize(obj, side.msgtype)))
             write(image_ch, stamp, data)
             written += 1
             if detections_topic:
@@ -294,6 +319,7 @@ def sequence_to_recording(
     detections_latency_ns: int = 0,
     chunk_size: int | None = None,
     compression: str | None = None,
+    side_topics: Sequence[SideTopic] = (),
 ) -> RecordingInfo:
     """Convert a MOT-format sequence folder into a field recording, one frame at a time.
 
@@ -318,6 +344,7 @@ def sequence_to_recording(
         chunk_size: Chunk size in bytes (mcap and ros1 only; default: the writer's 1 MiB).
         compression: None, "zstd" or "lz4" (mcap); "zstd" (ros2-mcap: chunks, ros2-db3: messages);
             "bz2" or "lz4" (ros1).
+        side_topics: More topics, each frame's message written just before its image.
 
     Returns:
         What was written.
@@ -364,4 +391,5 @@ def sequence_to_recording(
         chunk_size=chunk_size,
         compression=compression,
         size_hint=(info.width, info.height),
+        side_topics=side_topics,
     )

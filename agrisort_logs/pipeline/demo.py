@@ -11,7 +11,7 @@ runs ``process`` on it and scores the tracks against the ground truth.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TextIO
 
@@ -20,7 +20,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agrisort_logs.evaluate import EvalReport
-from agrisort_logs.pipeline.process import ProcessOptions
+from agrisort_logs.pipeline.demosensors import (
+    DEPTH_TOPIC,
+    GNSS_TOPIC,
+    INFO_TOPIC,
+    ROW_ID,
+    ROW_TOPIC,
+    DemoSensors,
+    write_truth,
+)
+from agrisort_logs.pipeline.process import ProcessOptions, RowOptions
 
 __all__ = ["DemoSpec", "render_demo", "run_demo"]
 
@@ -64,8 +73,9 @@ def _canopy(rng: np.random.Generator, h: int, w: int) -> NDArray[np.uint8]:
 
 
 def _paint_bunches(
-    img: NDArray[np.uint8], rng: np.random.Generator, n: int, unit: float
+    img: NDArray[np.uint8], rng: np.random.Generator, n: int, unit: float, berries: NDArray[np.uint8]
 ) -> NDArray[np.float64]:
+    """Paint ``n`` bunches along the row; mark their berries in ``berries``; return their boxes."""
     h, w = img.shape[:2]
     boxes: list[list[float]] = []
     xs = np.linspace(150, w - 150, n) + rng.uniform(-40, 40, n)
@@ -79,7 +89,9 @@ def _paint_bunches(
             bx = x + bw * (0.5 + (u - 0.5) * 2 * half)
             by = y + bh * v
             c = tuple(int(k) for k in np.clip(colour + rng.normal(0, 18, 3), 0, 255))
-            cv2.circle(img, (int(bx), int(by)), max(2, int(rng.uniform(5, 9) * unit)), c, -1, cv2.LINE_AA)
+            radius = max(2, int(rng.uniform(5, 9) * unit))
+            cv2.circle(img, (int(bx), int(by)), radius, c, -1, cv2.LINE_AA)
+            cv2.circle(berries, (int(bx), int(by)), radius, 255, -1)
             cv2.circle(img, (int(bx) - 2, int(by) - 2), 2, (200, 190, 210), -1, cv2.LINE_AA)
         boxes.append([x, y, x + bw, y + bh])
     return np.array(boxes)
@@ -123,21 +135,28 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
     spec = spec or DemoSpec()
     seq = out / spec.name
     done = seq / "seqinfo.ini"
-    if done.is_file() and (seq / "img1" / f"{spec.frames:06d}.jpg").is_file():
+    if (
+        done.is_file()
+        and (seq / "img1" / f"{spec.frames:06d}.jpg").is_file()
+        and (seq / "truth" / "meta.json").is_file()
+    ):
         return seq
     rng = np.random.default_rng(spec.seed)
     pano_h = int(spec.height * 1.4)
     pano_w = int(spec.width * 1.3 + _speed(spec) * spec.frames * 0.6)
     pano = _canopy(rng, pano_h, pano_w)
-    world = _paint_bunches(pano, rng, spec.bunches, spec.height / 540)
-    for sub in ("img1", "gt", "det", "camera"):
+    berries = np.zeros(pano.shape[:2], np.uint8)
+    world = _paint_bunches(pano, rng, spec.bunches, spec.height / 540, berries)
+    for sub in ("img1", "gt", "det", "camera", "truth"):
         (seq / sub).mkdir(parents=True, exist_ok=True)
     gt_rows: list[str] = []
     det_rows: list[str] = []
     cam_rows: list[str] = []
     prev: NDArray[np.float64] | None = None
     detect_p = rng.uniform(0.6, 0.95, len(world))
-    for k, pose in enumerate(_poses(spec, pano_w, pano_h, rng), start=1):
+    poses = _poses(spec, pano_w, pano_h, rng)
+    write_truth(seq, spec, world, berries, poses)
+    for k, pose in enumerate(poses, start=1):
         a = _world_to_image(pose, spec)
         frame = cv2.warpAffine(
             pano, a[:2], (spec.width, spec.height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
@@ -178,11 +197,15 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
 
 
 def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
-    """Render the demo row, record it as a ROS 2 MCAP, process the recording and score the tracks.
+    """Render the demo row, record it as a vineyard robot would, process the recording and score it.
+
+    The recording (ROS 2 MCAP) holds the camera's JPEGs and detections, an aligned 16UC1 depth topic with
+    the colour CameraInfo, GNSS fixes along the row map that the demo writes beside it
+    (``recordings/rows.geojson``), and a row topic. The yield table is printed with the truth beside it.
 
     Args:
         out: Output folder (``sequences/``, ``recordings/``, ``processed/`` and ``results/`` under it).
-        options: How to process the recording.
+        options: How to process the recording (its row options are set to the demo's sensors).
         report: Where the steps are described (the command line's standard output).
 
     Returns:
@@ -197,13 +220,24 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
     from converters.tables import tracks_to_mot
 
     seq = render_demo(out / "sequences")
+    sensors = DemoSensors(seq)
+    row_map = sensors.write_row_map(out / "recordings" / "rows.geojson")
     recording = sequence_to_recording(
-        seq, out / "recordings" / "demo_row.mcap", detections_latency_ns=20_000_000
+        seq,
+        out / "recordings" / "demo_row.mcap",
+        detections_latency_ns=20_000_000,
+        compression="zstd",
+        side_topics=sensors.side_topics(),
     )
     print(
         f"demo recording: {recording.path} ({recording.frames} frames {recording.width}x{recording.height}, "
-        f"topics {recording.image_topic} and {recording.detections_topic})",
+        f"topics {recording.image_topic}, {recording.detections_topic}, {DEPTH_TOPIC}, {INFO_TOPIC}, "
+        f"{GNSS_TOPIC}, {ROW_TOPIC}); row map {row_map}",
         file=report,
+    )
+    options = replace(
+        options,
+        rows=RowOptions(row_topic=ROW_TOPIC, gnss_topic=GNSS_TOPIC, row_map=row_map, depth_topic=DEPTH_TOPIC),
     )
     summary = process_recording(recording.path, out / "processed", options)
     cam = summary.cameras[0]
@@ -216,4 +250,31 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
         print(f"  {name}: {path}", file=report)
     results = out / "results"
     tracks_to_mot(Path(summary.outputs["tracks"]), results / f"{seq.name}.txt")
+    _print_yield(Path(summary.outputs["yield"]), seq, sensors, report)
     return evaluate(seq, results)
+
+
+def _print_yield(path: Path, seq: Path, sensors: DemoSensors, report: TextIO) -> None:
+    """The yield table as processed, with the true count and sizes of the bunches the camera saw."""
+    import pyarrow.parquet as pq
+
+    gt = np.loadtxt(seq / "gt" / "gt.txt", delimiter=",", ndmin=2)
+    seen = np.unique(gt[:, 1]).astype(int)
+    sizes = sensors.bunch_sizes(seq)[seen - 1]
+    print(
+        "\nyield per row (processed; truth: the bunches the camera saw)\n\n"
+        "| row | bunches | true bunches | bunches/m | median width cm (true) | median height cm (true) |\n"
+        "|---|---|---|---|---|---|",
+        file=report,
+    )
+    for r in pq.read_table(path).to_pylist():
+        true = len(seen) if r["row_id"] == ROW_ID else 0
+        per_m = "-" if r["bunches_per_m"] is None else f"{r['bunches_per_m']:.2f}"
+        w = "-" if r["median_width_cm"] is None else f"{r['median_width_cm']:.1f}"
+        h = "-" if r["median_height_cm"] is None else f"{r['median_height_cm']:.1f}"
+        print(
+            f"| {r['row_id'] or 'unassigned'} | {r['bunches']} | {true} | {per_m} | "
+            f"{w} ({np.median(sizes[:, 0]):.1f}) | {h} ({np.median(sizes[:, 1]):.1f}) |",
+            file=report,
+        )
+    print(file=report)

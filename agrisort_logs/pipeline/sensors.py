@@ -29,7 +29,7 @@ from agrisort_logs.count import (
     decode_depth,
     row_from_metadata,
 )
-from agrisort_logs.errors import EncodingError, FrameError, MessageError, TopicError
+from agrisort_logs.errors import EncodingError, FrameError, MessageError, TopicError, UsageError
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
 from agrisort_logs.recording.images import IMAGE_TYPES, image_message
 
@@ -129,6 +129,8 @@ class Sensors:
     ) -> None:
         self.rec, self.decoder, self.options, self.image_topic = rec, decoder, options, image_topic
         self.name = name
+        if options.row_map and not options.gnss_topic:
+            raise UsageError(f"{rec.path}: --row-map needs --gnss-topic (the robot's NavSatFix topic)")
         self.row_map = RowMap.from_geojson(options.row_map) if options.row_map else None
         self._roles: dict[int, str] = {}
         if options.row_topic:
@@ -137,8 +139,6 @@ class Sensors:
         if options.gnss_topic:
             for t in _one(rec, options.gnss_topic, (_GNSS_TYPE,), "--gnss-topic"):
                 self._roles[t.id] = "gnss"
-        elif options.row_map:
-            raise TopicError(f"{rec.path}: --row-map needs --gnss-topic (the robot's NavSatFix topic)")
         self.depth_topic = self._depth_topic()
         info_topic = options.camera_info_topic
         if self.depth_topic and info_topic is None:

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,6 @@ def test_demo_command_processes_its_own_field_recording(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The README's main command: a self-written ROS 2 MCAP field recording, processed end to end, scored."""
-    import json
 
     from mcap.reader import make_reader
 
@@ -62,6 +62,10 @@ def test_demo_command_processes_its_own_field_recording(
     assert types == {
         "/camera/color/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
         "/camera/detections": "vision_msgs/msg/Detection2DArray",
+        "/camera/aligned_depth_to_color/image_raw": "sensor_msgs/msg/Image",
+        "/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
+        "/gnss/fix": "sensor_msgs/msg/NavSatFix",
+        "/row_id": "std_msgs/msg/String",
     }
     processed = tmp_path / "processed" / "demo_row"
     assert {p.name for p in processed.iterdir()} == {
@@ -80,3 +84,28 @@ def test_demo_command_processes_its_own_field_recording(
     cells = [c.strip() for c in combined.strip("|").split("|")]
     mota, idf1, hota = (float(c.rstrip("%")) for c in cells[1:4])
     assert idf1 > 90 and mota > 85 and hota > 80, combined
+    _check_yield(tmp_path, processed, out)
+
+
+def _check_yield(tmp_path: Path, processed: Path, out: str) -> None:
+    """The demo's rows, positions and sizes: within 3% of the true count, sizes within 10% of the truth."""
+    import pyarrow.parquet as pq
+
+    seq = tmp_path / "sequences" / "DemoRow"
+    gt = np.loadtxt(seq / "gt" / "gt.txt", delimiter=",", ndmin=2)
+    seen = np.unique(gt[:, 1]).astype(int)
+    truth = np.loadtxt(seq / "truth" / "bunches.csv", delimiter=",", skiprows=1, ndmin=2)[seen - 1]
+    rows = {r["row_id"]: r for r in pq.read_table(processed / "yield.parquet").to_pylist()}
+    assert set(rows) == {"row-1"}  # placed by GNSS on the map's filmed row, none on the next or unassigned
+    row = rows["row-1"]
+    assert abs(row["bunches"] - len(seen)) <= max(1, 0.03 * len(seen))
+    assert row["row_length_m"] == pytest.approx(
+        float(json.loads((seq / "truth" / "meta.json").read_text())["row_length_m"]), rel=1e-3
+    )
+    assert row["median_width_cm"] == pytest.approx(np.median(truth[:, 1]), rel=0.10)
+    assert row["median_height_cm"] == pytest.approx(np.median(truth[:, 2]), rel=0.10)
+    bunches = pq.read_table(processed / "bunches.parquet").to_pylist()
+    assert len(bunches) == row["bunches"]
+    assert all(b["latitude"] is not None and abs(b["latitude"] - 46.0683) < 0.001 for b in bunches)
+    assert all(0.9 < b["distance_m"] < 1.1 for b in bunches)  # the bunches, not the leaves behind them
+    assert "| row-1 |" in out  # the yield table printed, with the truth beside it
