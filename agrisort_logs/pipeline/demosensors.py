@@ -137,7 +137,9 @@ class DemoSensors:
             rng.normal(0, 3.0, (h // 60 + 2, w // 60 + 2)), (w, h), interpolation=cv2.INTER_CUBIC
         )
         mm = np.round(metres * 1000 + bias)
-        holes = cv2.resize((rng.random((h // 8, w // 8)) < 0.03).astype(np.uint8), (w, h), cv2.INTER_NEAREST)
+        holes = cv2.resize(
+            (rng.random((h // 8, w // 8)) < 0.03).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST
+        )
         mm[holes > 0] = 0  # no return
         out: NDArray[np.uint16] = mm.astype(np.uint16)
         return out
