@@ -14,6 +14,7 @@ from tracker.cmc import CameraMotion, MotionEstimator, check_frame, make_estimat
 from tracker.config import TrackerConfig
 from tracker.errors import InputError
 from tracker.kalman import BoxKalmanFilter
+from tracker.reregister import map_offset
 
 __all__ = ["AgriSORT"]
 
@@ -60,6 +61,7 @@ class AgriSORT(Tracker):
             else make_estimator(self.config.cmc, self.config.cmc_work_width)
         )
         self.motion_failures = 0
+        self.reregistrations = 0
         self.reset()
 
     def reset(self) -> None:
@@ -81,6 +83,7 @@ class AgriSORT(Tracker):
         self._last_good = np.eye(3)
         self._size: tuple[int, int] | None = None
         self.motion_failures = 0
+        self.reregistrations = 0
 
     def _past(self, seconds: float) -> NDArray[np.bool_]:
         """Tracks unmatched for longer than ``seconds`` (frame-by-frame sums of dt carry rounding error)."""
@@ -258,10 +261,29 @@ class AgriSORT(Tracker):
                 cfg.low_iou_threshold,
             )
         if cfg.world_memory:
+            if cfg.reregister:
+                remembered = confirmed & (match_det < 0) & self._past(cfg.max_coast_s)
+                self._reregister(remembered, visible >= cfg.min_visible, t_boxes, d_boxes[det_free & high])
             run_pass(
                 np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou
             )
         return match_det, det_free
+
+    def _reregister(
+        self, remembered: BoolArray, in_view: BoolArray, t_boxes: FloatArray, free: FloatArray
+    ) -> None:
+        """Shift the remembered tracks by the drift that several of them in view agree on.
+
+        A loop closure on the remembered bunches (:func:`tracker.reregister.map_offset`); ``t_boxes`` is
+        updated in place.
+        """
+        seen = np.flatnonzero(remembered & in_view)
+        offset = map_offset(self._kf.x[seen], xyxy_to_cxcywh(free), self.config.reregister_support)
+        if offset is not None:
+            rows = np.flatnonzero(remembered)
+            self._kf.shift(rows, offset)
+            t_boxes[rows] = cxcywh_to_xyxy(self._kf.x[rows])
+            self.reregistrations += 1
 
     def _refine_motion(
         self, first: IntArray, match_det: IntArray, t_boxes: FloatArray, d_boxes: FloatArray

@@ -42,7 +42,6 @@ def iou_matrix(a: FloatArray, b: FloatArray) -> FloatArray:
     return out
 
 
-
 def visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatArray:
     """Fraction of each box's area inside the image.
 
@@ -61,6 +60,7 @@ def visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatAr
     area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(area > 0, cw * ch / area, 0.0)
+
 
 @dataclass(frozen=True)
 class Assignment:

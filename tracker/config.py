@@ -44,6 +44,9 @@ class TrackerConfig:
             them when the camera comes back (a U-turn along the row); bunches do not move.
         memory_s: Seconds a track is remembered after its last match (world_memory).
         memory_iou: Smallest IoU of a re-found match (world_memory).
+        reregister: Before re-finding remembered tracks, shift them by the drift that several of them in
+            view agree on (:func:`tracker.reregister.map_offset`): a loop closure on the remembered bunches.
+        reregister_support: Remembered tracks that must agree on one offset for it to be applied.
         refine_motion: Correct the camera motion with the matched tracks' median residual (off in
             both presets: with a few matches that residual is mostly detection noise, and applied every
             frame it random-walks the remembered tracks, so bunches seen again get new ids).
@@ -75,6 +78,8 @@ class TrackerConfig:
     world_memory: bool = False
     memory_s: float = 60.0
     memory_iou: float = 0.1
+    reregister: bool = False
+    reregister_support: int = 2
     refine_motion: bool = False
     backfill: bool = False
     offline_stitch: bool = False
@@ -94,6 +99,8 @@ class TrackerConfig:
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ConfigError(f"{name} must be in (0, 1], got {value}")
+        if self.reregister_support < 2:
+            raise ConfigError(f"reregister_support must be >= 2, got {self.reregister_support}")
         if self.min_hits < 1 or self.tentative_max_misses < 0:
             raise ConfigError("min_hits must be >= 1 and tentative_max_misses >= 0")
         if self.max_coast_s < 0 or self.memory_s < 0:
@@ -132,6 +139,7 @@ class TrackerConfig:
                 memory_iou=0.25,
                 backfill=True,
                 offline_stitch=True,
+                reregister=True,
             )
         else:
             raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
