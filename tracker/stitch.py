@@ -180,7 +180,7 @@ def stitch(
             sizes (width and height each), for them to be one bunch. A tracklet's position is the median
             of its boxes that the image border does not cut; one seen only cut is a part of its bunch:
             its distance to another is in the larger of their sizes, and it may be smaller than a whole
-            one by any ratio (not larger).
+            one by any ratio (not larger); two parts are compared by position only.
         max_size_ratio: Largest ratio of their row-frame widths (and heights).
         overlap_iou: Smallest row-frame IoU of two whole tracklets alive at the same time (one remembered
             across the other's frames) for them to be one bunch; the tracker's own ``iou_threshold``.
@@ -221,6 +221,7 @@ def stitch(
         sizes_ok = np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
         sizes_ok |= cut[None, :] & ~cut[:, None] & np.all(ratio <= max_size_ratio, axis=2)  # b a part of a
         sizes_ok |= cut[:, None] & ~cut[None, :] & np.all(ratio >= 1 / max_size_ratio, axis=2)  # a of b
+        sizes_ok |= cut[:, None] & cut[None, :]  # two parts: their sizes say nothing
         ok &= sizes_ok
         ok &= d < max_distance
         for a, b in zip(*np.nonzero(ok), strict=True):

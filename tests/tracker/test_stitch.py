@@ -105,10 +105,21 @@ BORDER_CASES = [
         id="a-part-at-the-border-joins-its-bunch",
     ),
     pytest.param(
+        # two parts seen at the border (their sizes say nothing): one bunch where they coincide ...
         _cut(_seen(1, range(40, 44), 200, DX), WIDTH)
         + _cut(_seen(2, range(45, 48), 200, DX, size=200.0), WIDTH),
+        {1: 1, 2: 1},
+        id="two-parts-of-one-bunch",
+    ),
+    pytest.param(
+        # ... and apart where they do not
+        _cut(_seen(1, range(40, 44), 200, DX), WIDTH)
+        + [
+            (k, 2, [b[0], b[1] + 300, b[2], b[3] + 300])
+            for k, _, b in _cut(_seen(2, range(45, 48), 200, DX), WIDTH)
+        ],
         {1: 1, 2: 2},
-        id="two-parts-of-different-sizes",
+        id="two-parts-of-two-bunches",
     ),
 ]
 
