@@ -18,6 +18,7 @@ from recordings import (
     FRAMES,
     LEFT,
     ODD,
+    OUTPUT_TABLES,
     RIGHT,
     SPEC,
     chunk_layout,
@@ -33,7 +34,7 @@ from agrisort_logs.cli import main
 
 ROS_NUMPY = SHARED / "recordings" / "ros1" / "ros_numpy_test.bag"
 IMAGE_TOPIC = "/camera/color/image_raw/compressed"
-HEADER = "| recording | camera | frames | decoded | skipped | tracks | frames/s | truncated |"
+HEADER = "| recording | camera | frames | decoded | skipped | tracks | bunches | frames/s | truncated |"
 
 
 @pytest.fixture(scope="module")
@@ -84,8 +85,16 @@ def test_process_prints_the_table(rec: Path, tmp_path: Path, capsys: pytest.Capt
     (row,) = table_rows(captured.out)
     summary = json.loads((tmp_path / "rec" / "summary.json").read_text())
     cam = summary["cameras"][0]
-    assert row[:6] == ["rec.mcap", IMAGE_TOPIC, str(FRAMES), str(FRAMES), "0", str(cam["tracks"])]
-    assert float(row[6]) > 0 and row[7] == "no"
+    assert row[:7] == [
+        "rec.mcap",
+        IMAGE_TOPIC,
+        str(FRAMES),
+        str(FRAMES),
+        "0",
+        str(cam["tracks"]),
+        str(summary["bunches"]),
+    ]
+    assert float(row[7]) > 0 and row[8] == "no"
     assert cam["tracks"] > 0
     assert str(tmp_path / "rec") in captured.err
     assert "error" not in captured.err
@@ -137,7 +146,7 @@ def test_process_truncated_recording_says_so(
     assert main(["process", str(cut), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
     captured = capsys.readouterr()
     (row,) = table_rows(captured.out)
-    assert row[7] == "yes" and row[2] == str(FRAMES)
+    assert row[8] == "yes" and row[2] == str(FRAMES)
     warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert any("cut.mcap" in w and "cut off" in w for w in warnings), warnings
     assert json.loads((tmp_path / "o" / "cut" / "summary.json").read_text())["truncated"] is True
@@ -246,13 +255,9 @@ def test_one_broken_recording_does_not_stop_the_others(
     assert str(broken) in one_error_line(captured.err)
     (row,) = table_rows(captured.out)
     assert row[0] == "rec.mcap" and row[3] == str(FRAMES)
-    assert sorted(p.name for p in (tmp_path / "o" / "rec").iterdir()) == [
-        "annotated.mcap",
-        "detections.parquet",
-        "motion.parquet",
-        "summary.json",
-        "tracks.parquet",
-    ]
+    assert sorted(p.name for p in (tmp_path / "o" / "rec").iterdir()) == sorted(
+        ["annotated.mcap", *OUTPUT_TABLES, "summary.json"]
+    )
     assert not (tmp_path / "o" / "broken").exists()
 
 
