@@ -140,6 +140,12 @@ def row_flags(p: argparse.ArgumentParser) -> None:
         "aligned_depth_to_color topic if any; '' for none",
     )
     g.add_argument(
+        "--camera-side",
+        choices=("left", "right"),
+        help="which way the depth camera looks from the robot: with GNSS, a row map and depth, each bunch "
+        "gets a place on its row, and `yield` counts a bunch seen from both sides or on two passes once",
+    )
+    g.add_argument(
         "--camera-info-topic",
         metavar="TOPIC",
         help="the colour camera's CameraInfo (default: camera_info beside the image topic)",
@@ -171,4 +177,5 @@ def rows_from(args: argparse.Namespace) -> RowOptions:
         gnss_tolerance_m=args.gnss_tolerance,
         depth_topic=args.depth_topic,
         camera_info_topic=args.camera_info_topic,
+        camera_side=args.camera_side,
     )

@@ -125,17 +125,21 @@ def run(args: argparse.Namespace) -> int:
         from agrisort_logs.count.rowmap import RowMap
 
         row_map = RowMap.from_geojson(args.row_map)
-    result = yield_table(tables, row_map)
+    import pyarrow as pa
+
+    from agrisort_logs.count.bunches import BUNCHES_SCHEMA
+    from agrisort_logs.count.sightings import merge_sightings
+
+    # one bunch seen on two passes, or from both sides, counts once where both sightings were placed
+    merged = merge_sightings(pa.concat_tables(tables) if tables else BUNCHES_SCHEMA.empty_table())
+    result = yield_table(merged, row_map)
     sys.stdout.write(yield_json(result) + "\n" if args.json else yield_markdown(result))
     if args.write is not None:
-        import pyarrow as pa
-
         settings = {
             "command": "yield",
             "inputs": [str(f) for f in files],
             "row_map": None if args.row_map is None else str(args.row_map),
         }
-        merged = pa.concat_tables(tables)
         write_table(merged, args.write / BUNCHES_FILE, settings)
         write_table(result, args.write / YIELD_FILE, settings)
         print(f"outputs: {args.write / BUNCHES_FILE}, {args.write / YIELD_FILE}", file=sys.stderr)

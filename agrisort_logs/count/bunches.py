@@ -61,6 +61,9 @@ BUNCHES_SCHEMA = pa.schema(
         pa.field("height_cm", _F32),
         pa.field("merged_from", pa.list_(pa.int64())),
         pa.field("side", pa.string()),
+        pa.field("along_m", pa.float64()),
+        pa.field("up_m", pa.float64()),
+        pa.field("same_as", pa.string()),
     ]
 )
 """bunches.parquet: one row per counted bunch (a final track id with at least one ``matched`` box).
@@ -72,7 +75,11 @@ their mean score; ``best_*`` the highest-score box (the earliest on a tie; x, y,
 of the boxes that have a depth. ``row_id`` is the row where the bunch was best seen; ``rows_spanned`` the
 distinct rows of its boxes in the order first seen and ``spans_rows`` whether there are several.
 ``latitude``/``longitude`` are the robot's position at the best box; ``merged_from`` the stitched tracklet
-ids; ``side`` the camera side (the image topic unless named). Missing data is null, never zero."""
+ids; ``side`` the camera side (the image topic unless named). ``along_m``/``up_m`` place the bunch in the
+world (metres along its row line, and above the camera's axis), where GNSS, a row map, depth and the
+camera's side allow (:mod:`agrisort_logs.count.sightings`); ``same_as`` names the sighting
+(``recording/side/track_id``) that this one is, seen again from another side or pass, and is not
+counted again. Missing data is null, never zero."""
 
 _REQUIRED: dict[str, pa.DataType] = {
     "image_topic": pa.string(),
@@ -96,6 +103,7 @@ _OPTIONAL: dict[str, pa.DataType] = {
     "width_cm": pa.float64(),
     "height_cm": pa.float64(),
 }
+_WORLD = ("along_m", "up_m", "same_as")
 _NOT_NULL = ("image_topic", "frame_index", "stamp_ns", "track_id", "score", "state")
 
 
@@ -298,6 +306,9 @@ def build_bunches(
                 type=pa.list_(pa.int64()),
             ),
             pa.array([side] * n if side is not None else topic, type=pa.string()),
+            pa.nulls(n, pa.float64()),
+            pa.nulls(n, pa.float64()),
+            pa.nulls(n, pa.string()),
         ],
         schema=BUNCHES_SCHEMA,
     )
@@ -320,6 +331,11 @@ def conform_bunches(table: pa.Table) -> pa.Table:
     Raises:
         BunchesTableError: A column is missing or cannot be cast to its type.
     """
+    for name in _WORLD:  # written since the world positions: older tables read as not placed
+        if name not in table.column_names:
+            table = table.append_column(
+                BUNCHES_SCHEMA.field(name), pa.nulls(table.num_rows, BUNCHES_SCHEMA.field(name).type)
+            )
     missing = [name for name in BUNCHES_SCHEMA.names if name not in table.column_names]
     if missing:
         raise BunchesTableError(

@@ -15,8 +15,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from agrisort_logs.count.bunches import BUNCHES_SCHEMA, build_bunches
+from agrisort_logs.count.depth import Intrinsics
 from agrisort_logs.count.rowmap import GnssTrack, RowMap
 from agrisort_logs.count.rows import RowTimeline
+from agrisort_logs.count.sightings import CameraSide, merge_sightings, place_in_world
 from agrisort_logs.count.yields import yield_table
 
 __all__ = ["WalkCount", "count_walk", "place_boxes"]
@@ -62,6 +64,7 @@ def count_walk(
     row_map: RowMap | None = None,
     gnss_tolerance_m: float = 3.0,
     merged_from: Mapping[str, Mapping[int, Sequence[int]]] | None = None,
+    placing: tuple[str, Intrinsics, CameraSide] | None = None,
 ) -> WalkCount:
     """Count one recording's bunches per row.
 
@@ -73,24 +76,34 @@ def count_walk(
         row_map: Row lines: with ``gnss``, each bunch goes to the nearest row where it was best seen.
         gnss_tolerance_m: Farthest a position may be from a row line to be in that row.
         merged_from: Per image topic, final track id -> the tracklet ids stitched into it.
+        placing: (image topic, its intrinsics, the side it looks to) of the camera whose bunches are
+            placed in the world (with ``gnss`` and ``row_map``; its boxes need depth).
 
     Returns:
-        The bunches and yield tables (each camera is a side; sides are not merged).
+        The bunches and yield tables (each camera is a side; sides merge where their bunches were placed).
     """
     placed = place_boxes(tracks, timeline, gnss)
     topics = pc.unique(placed.column("image_topic")).to_pylist() if placed.num_rows else []
     parts = []
     for topic in sorted(t for t in topics if t is not None):
         mine = placed.filter(pc.equal(placed.column("image_topic"), topic))
-        parts.append(
-            build_bunches(
-                mine,
-                recording=recording,
-                row_map=row_map if gnss is not None else None,
-                gnss_tolerance_m=gnss_tolerance_m,
-                side=topic,
-                merged_from=(merged_from or {}).get(topic),
-            )
+        part = build_bunches(
+            mine,
+            recording=recording,
+            row_map=row_map if gnss is not None else None,
+            gnss_tolerance_m=gnss_tolerance_m,
+            side=topic,
+            merged_from=(merged_from or {}).get(topic),
         )
-    bunches = pa.concat_tables(parts) if parts else BUNCHES_SCHEMA.empty_table()
+        if placing is not None and placing[0] == topic and gnss is not None and row_map is not None:
+            part = place_in_world(
+                part,
+                gnss=gnss,
+                row_map=row_map,
+                intrinsics=placing[1],
+                camera_side=placing[2],
+                tolerance_m=gnss_tolerance_m,
+            )
+        parts.append(part)
+    bunches = merge_sightings(pa.concat_tables(parts)) if parts else BUNCHES_SCHEMA.empty_table()
     return WalkCount(bunches, yield_table(bunches, row_map))

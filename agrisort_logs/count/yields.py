@@ -67,8 +67,9 @@ with a null ``row_id`` and ``unassigned`` True for the bunches of no row (only w
 ``row_length_m``, the row line's length in the row map (both null without a row map, or for a row it does
 not hold, and on the unassigned row). The medians are over the row's bunches that have the value (null
 where none has). ``recordings`` and ``sides`` list the distinct contributors, sorted. ``sides_merged`` is
-True when one side contributed and False when several did: their bunches are added, not matched with each
-other, so a bunch seen from both sides of a row counts twice."""
+True when one camera of one recording saw the row, or when every bunch of it had a world position (then
+sightings of one bunch from another side or pass were merged); False otherwise: the passes' and sides'
+bunches are added, so a bunch seen twice counts twice."""
 
 _DIGITS = re.compile(r"(\d+)")
 
@@ -113,7 +114,10 @@ def yield_table(bunches: pa.Table | Sequence[pa.Table], row_map: RowMap | None =
     One row per row id with bunches (natural order), then one row with a null ``row_id`` and
     ``unassigned`` True holding the bunches of no row, when there are any (see :data:`YIELD_SCHEMA`).
     Rows that several recordings walked add up: their counts are summed and their medians taken over all
-    their bunches.
+    their bunches. A sighting with ``same_as`` set (:func:`~agrisort_logs.count.sightings.merge_sightings`)
+    is not counted again; ``sides_merged`` is True where one camera of one recording saw the row, or where
+    every bunch of it had a world position to merge by (else a bunch seen on two passes or from both sides
+    may be counted twice).
 
     Args:
         bunches: One bunches table, or several (each recording's camera in one table only).
@@ -128,17 +132,31 @@ def yield_table(bunches: pa.Table | Sequence[pa.Table], row_map: RowMap | None =
     table = _tables(bunches)
     cols = {
         name: table.column(name).to_pylist()
-        for name in ("row_id", "recording", "side", "width_cm", "height_cm", "distance_m")
+        for name in (
+            "row_id",
+            "recording",
+            "side",
+            "width_cm",
+            "height_cm",
+            "distance_m",
+            "along_m",
+            "same_as",
+        )
     }
     groups: dict[str | None, list[int]] = {}
+    placed: dict[str | None, bool] = {}
+    everyone: dict[str | None, list[int]] = {}  # the sightings merged into others included
     for i, row in enumerate(cols["row_id"]):
-        groups.setdefault(row, []).append(i)
+        placed[row] = placed.get(row, True) and cols["along_m"][i] is not None
+        everyone.setdefault(row, []).append(i)
+        if cols["same_as"][i] is None:  # a bunch seen again from another side or pass counts once
+            groups.setdefault(row, []).append(i)
     named = sorted((r for r in groups if r is not None), key=row_sort_key)
     out: dict[str, list[Any]] = {name: [] for name in YIELD_SCHEMA.names}
     for row in [*named, *([None] if None in groups else [])]:
-        idx = groups[row]
+        idx, seen = groups[row], everyone[row]
         length = _row_length(row_map, row)
-        sides = sorted({s for i in idx if (s := cols["side"][i]) is not None})
+        sides = sorted({s for i in seen if (s := cols["side"][i]) is not None})
         out["row_id"].append(row)
         out["bunches"].append(len(idx))
         out["row_length_m"].append(length)
@@ -149,9 +167,10 @@ def yield_table(bunches: pa.Table | Sequence[pa.Table], row_map: RowMap | None =
             ("distance_m", "median_distance_m"),
         ):
             out[dst].append(_median([cols[src][i] for i in idx]))
-        out["recordings"].append(sorted({r for i in idx if (r := cols["recording"][i]) is not None}))
+        out["recordings"].append(sorted({r for i in seen if (r := cols["recording"][i]) is not None}))
         out["sides"].append(sides)
-        out["sides_merged"].append(len(sides) <= 1)
+        seen_by = {(cols["recording"][i], cols["side"][i]) for i in seen}  # each pass of each camera
+        out["sides_merged"].append(len(seen_by) <= 1 or placed[row])
         out["unassigned"].append(row is None)
     return pa.Table.from_pydict(out, schema=YIELD_SCHEMA)
 
@@ -213,8 +232,9 @@ def yield_markdown(table: pa.Table) -> str:
     if several:
         lines.append("")
         lines.append(
-            f"note: row(s) {', '.join(several)} were seen by several cameras; their counts are added, not "
-            "merged, so a bunch seen from both sides counts twice"
+            f"note: row(s) {', '.join(several)} were seen by several cameras or recordings without world "
+            "positions (GNSS, a row map, depth, --camera-side); their counts are added, not merged, so a "
+            "bunch seen from both sides or on two passes counts twice"
         )
     return "\n".join(lines) + "\n"
 

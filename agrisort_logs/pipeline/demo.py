@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.evaluate import EvalReport
 from agrisort_logs.pipeline.demosensors import (
+    CAMERA_SIDE,
     DEPTH_TOPIC,
     GNSS_TOPIC,
     INFO_TOPIC,
@@ -237,7 +238,13 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
     )
     options = replace(
         options,
-        rows=RowOptions(row_topic=ROW_TOPIC, gnss_topic=GNSS_TOPIC, row_map=row_map, depth_topic=DEPTH_TOPIC),
+        rows=RowOptions(
+            row_topic=ROW_TOPIC,
+            gnss_topic=GNSS_TOPIC,
+            row_map=row_map,
+            depth_topic=DEPTH_TOPIC,
+            camera_side=CAMERA_SIDE,
+        ),
     )
     summary = process_recording(recording.path, out / "processed", options)
     cam = summary.cameras[0]

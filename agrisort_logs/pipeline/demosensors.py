@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CAMERA_DISTANCE_M",
+    "CAMERA_SIDE",
     "DEPTH_TOPIC",
     "GNSS_TOPIC",
     "INFO_TOPIC",
@@ -46,7 +47,8 @@ ORIGIN = (46.0683, 11.1236)
 """Latitude, longitude of the row's start (a vineyard in Trentino); the row runs east."""
 ROW_SPACING_M = 2.5
 ROBOT_OFFSET_M = 1.0
-"""The robot drives this far from the row it films, towards the next one."""
+"""The robot drives this far south of the row it films (driving east, its camera looks left, north)."""
+CAMERA_SIDE = "left"
 ROW_ID = "row-1"
 NEXT_ROW = "row-2"
 DEPTH_TOPIC = "/camera/aligned_depth_to_color/image_raw"
@@ -183,7 +185,7 @@ class DemoSensors:
 
     def robot_xy(self, k: int) -> tuple[float, float]:
         """The robot's position at frame ``k`` in the row's local metres (x east along the row, y north)."""
-        return float(self.poses[k, 0] * self.meta["metres_per_px"]), ROBOT_OFFSET_M
+        return float(self.poses[k, 0] * self.meta["metres_per_px"]), -ROBOT_OFFSET_M
 
     def _fix(self, store: Typestore, version: int, k: int, stamp: int) -> object | None:
         if k % 3:

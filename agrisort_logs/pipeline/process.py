@@ -18,7 +18,8 @@ from typing import Any
 import pyarrow.parquet as pq
 
 from agrisort_logs import __version__
-from agrisort_logs.count import HeldFrame, HeldTracks, count_walk, write_table
+from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, write_table
+from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
@@ -262,6 +263,7 @@ class _Run:
             row_map=self.sensors.row_map,
             gnss_tolerance_m=rows.gnss_tolerance_m,
             merged_from=merged,
+            placing=self._placing(),
         )
         settings = {"recording": str(self.rec.path), "rows": rows.as_settings(), "tracker": summary.tracker}
         staging = self.outputs.staging
@@ -274,6 +276,15 @@ class _Run:
             else:
                 summary.rows[str(r["row_id"])] = int(r["bunches"])
         summary.sensors = self.sensors.report()
+
+    def _placing(self) -> tuple[str, Intrinsics, CameraSide] | None:
+        """The depth camera, its intrinsics at its image size and its side, where all are known."""
+        side, intr, cam = self.opts.rows.camera_side, self.sensors.intrinsics, self.cams.all[0]
+        if side not in CAMERA_SIDES or intr is None or not cam.summary.width:
+            return None
+        size = (cam.summary.width, cam.summary.height)
+        placed = intr if (intr.width, intr.height) == size else intr.scaled(*size)
+        return cam.info.topic, placed, "left" if side == "left" else "right"
 
     def _summary(self) -> ProcessSummary:
         rec = self.rec

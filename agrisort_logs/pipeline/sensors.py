@@ -67,6 +67,9 @@ class RowOptions:
             the recording's ``.../aligned_depth_to_color/...`` topic if it has one; "": no depth.
         camera_info_topic: The colour camera's CameraInfo; None: the ``camera_info`` beside the colour
             (or depth) image topic.
+        camera_side: Which way the depth camera looks from the robot, "left" or "right": with GNSS, a
+            row map and depth, its bunches get a place on their row, and sightings of one bunch from
+            another side or pass (in ``yield`` over several recordings) count once.
     """
 
     row_id: str | None = None
@@ -78,6 +81,7 @@ class RowOptions:
     gnss_tolerance_m: float = 3.0
     depth_topic: str | None = None
     camera_info_topic: str | None = None
+    camera_side: str | None = None
 
     def as_settings(self) -> dict[str, Any]:
         """The options as JSON-ready values, for the tables' metadata and the summary."""

@@ -93,6 +93,9 @@ def test_schema_is_pinned() -> None:
         ("height_cm", pa.float32()),
         ("merged_from", pa.list_(pa.int64())),
         ("side", pa.string()),
+        ("along_m", pa.float64()),
+        ("up_m", pa.float64()),
+        ("same_as", pa.string()),
     ]
     assert [(f.name, f.type) for f in BUNCHES_SCHEMA] == expected
     out = build_bunches(table([box(1, 0)]), recording="rec")

@@ -142,3 +142,28 @@ def test_cli_row_flags(recording: Path, tmp_path: Path, capsys: pytest.CaptureFi
     assert {r["row_id"] for r in table["rows"]} == {"A", "B"}
     assert main(["process", str(recording), "--out", str(out), "--row-map", "rows.geojson"]) == 2
     assert "--row-map" in capsys.readouterr().err
+
+
+def test_two_passes_of_one_row_count_each_bunch_once(
+    recording: Path, demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The row walked twice (a second recording, its GNSS with other noise): with world positions the
+    yield over both counts each bunch once; without them it adds the passes and says so."""
+    sensors = DemoSensors(demo_seq, seed=12)
+    second = tmp_path / "walk2.mcap"
+    sequence_to_recording(demo_seq, second, compression="zstd", side_topics=sensors.side_topics())
+    row_map = sensors.write_row_map(tmp_path / "rows.geojson")
+    counts = {}
+    for side in ("left", None):
+        out = tmp_path / f"out-{side}"
+        flags = ["--gnss-topic", GNSS_TOPIC, "--row-map", str(row_map), "--no-progress"]
+        flags += ["--camera-side", side] if side else []
+        assert main(["process", str(recording), str(second), "--out", str(out), *flags]) == 0
+        capsys.readouterr()
+        assert main(["yield", str(out), "--json"]) == 0
+        (row,) = json.loads(capsys.readouterr().out)["rows"]
+        one = pq.read_table(out / "walk" / "bunches.parquet").num_rows
+        counts[side] = (row["bunches"], row["sides_merged"], one)
+    placed, unplaced = counts["left"], counts[None]
+    assert placed[1] is True and abs(placed[0] - placed[2]) <= 1  # the second pass adds (almost) nothing
+    assert unplaced == (2 * unplaced[2], False, unplaced[2])  # added, and flagged
