@@ -133,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
     # one bunch seen on two passes, or from both sides, counts once where both sightings were placed
     merged = merge_sightings(pa.concat_tables(tables) if tables else BUNCHES_SCHEMA.empty_table())
     result = yield_table(merged, row_map)
+    if row_map is None:
+        result = _known_lengths(result, files)
     sys.stdout.write(yield_json(result) + "\n" if args.json else yield_markdown(result))
     if args.write is not None:
         settings = {
@@ -144,6 +146,34 @@ def run(args: argparse.Namespace) -> int:
         write_table(result, args.write / YIELD_FILE, settings)
         print(f"outputs: {args.write / BUNCHES_FILE}, {args.write / YIELD_FILE}", file=sys.stderr)
     return 0
+
+
+def _known_lengths(result: pa.Table, files: list[Path]) -> pa.Table:
+    """Fill row lengths (and bunches per metre) from the processed folders' own yield tables.
+
+    Those hold them where a row map was given when the recordings were processed.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    lengths: dict[str, float] = {}
+    for f in files:
+        own = f.parent / YIELD_FILE
+        try:
+            rows = pq.read_table(own, columns=["row_id", "row_length_m"]).to_pylist() if own.is_file() else []
+        except (OSError, pa.ArrowException):
+            continue  # an unreadable yield table: the lengths stay unknown, the count is unaffected
+        for r in rows:
+            if r["row_id"] is not None and r["row_length_m"] is not None:
+                lengths.setdefault(r["row_id"], float(r["row_length_m"]))
+    if not lengths:
+        return result
+    out = result.to_pydict()
+    for k, row in enumerate(out["row_id"]):
+        if out["row_length_m"][k] is None and row in lengths:
+            out["row_length_m"][k] = lengths[row]
+            out["bunches_per_m"][k] = out["bunches"][k] / lengths[row]
+    return pa.Table.from_pydict(out, schema=result.schema)
 
 
 def _check_distinct(files: list[Path], tables: list[pa.Table]) -> None:

@@ -164,6 +164,7 @@ def test_two_passes_of_one_row_count_each_bunch_once(
         (row,) = json.loads(capsys.readouterr().out)["rows"]
         one = pq.read_table(out / "walk" / "bunches.parquet").num_rows
         counts[side] = (row["bunches"], row["sides_merged"], one)
+        assert row["row_length_m"] > 0 and row["bunches_per_m"] > 0  # the lengths the processed folders knew
     placed, unplaced = counts["left"], counts[None]
     assert placed[1] is True and abs(placed[0] - placed[2]) <= 1  # the second pass adds (almost) nothing
     assert unplaced == (2 * unplaced[2], False, unplaced[2])  # added, and flagged
