@@ -12,6 +12,7 @@ from agrisort_logs.errors import AgrisortLogsError, UsageError
 from tracker import CMC_METHODS, PRESETS, TrackerConfig, TrackerError
 
 if TYPE_CHECKING:
+    from agrisort_logs.detect import ModelOptions
     from agrisort_logs.pipeline.sensors import RowOptions
 
 __all__ = [
@@ -19,6 +20,8 @@ __all__ = [
     "Command",
     "Parser",
     "config_from",
+    "model_flags",
+    "model_from",
     "one_line",
     "pairs",
     "print_error",
@@ -178,4 +181,70 @@ def rows_from(args: argparse.Namespace) -> RowOptions:
         depth_topic=args.depth_topic,
         camera_info_topic=args.camera_info_topic,
         camera_side=args.camera_side,
+    )
+
+
+def model_flags(p: argparse.ArgumentParser) -> None:
+    """The options of a detector run by the tool (``--model``)."""
+    g = p.add_argument_group(
+        "detector",
+        "Run a YOLOv5 / YOLOv8 / YOLO11 export on every frame instead of reading detections from the "
+        "recording (its own detections topic is then only copied). Needs the detect extra: "
+        "pip install 'agrisort-logs[detect]'.",
+    )
+    g.add_argument("--model", type=Path, metavar="PATH", help="a TorchScript (.torchscript) or ONNX export")
+    g.add_argument("--imgsz", type=int, metavar="N", help="input size where the export fixes none")
+    g.add_argument("--conf", type=float, default=0.25, help="smallest score kept (default 0.25)")
+    g.add_argument("--iou", type=float, default=0.45, help="NMS IoU (default 0.45)")
+    g.add_argument("--classes", nargs="+", default=[], metavar="C", help="class indexes or names to keep")
+    g.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
+    g.add_argument(
+        "--batch", type=int, metavar="N", help="frames per model call (default 4 on cpu, 16 on cuda)"
+    )
+    g.add_argument(
+        "--trust-model",
+        action="store_true",
+        help="allow a pickled training checkpoint (.pt): loading it runs code from the file",
+    )
+    g.add_argument(
+        "--save-detections",
+        action="store_true",
+        help="write the model's detections as <image topic>/agrisort/detections in the annotated copy",
+    )
+
+
+def model_from(args: argparse.Namespace) -> ModelOptions | None:
+    """The detector options of parsed :func:`model_flags` (None without ``--model``).
+
+    Raises:
+        UsageError: A value is out of range, the file is missing, or a detections flag is given too.
+    """
+    from agrisort_logs.detect import ModelOptions
+
+    if args.model is None:
+        for flag in ("save_detections", "trust_model"):
+            if getattr(args, flag):
+                raise UsageError(f"--{flag.replace('_', '-')} needs --model")
+        return None
+    if not args.model.is_file():
+        raise UsageError(f"--model {args.model}: no such file")
+    if getattr(args, "detections", None) or getattr(args, "detections_topic", None):
+        raise UsageError("--model runs the detector itself: leave out --detections and --detections-topic")
+    if not 0 < args.conf < 1 or not 0 < args.iou <= 1:
+        raise UsageError(f"--conf must be in (0, 1) and --iou in (0, 1], got {args.conf} and {args.iou}")
+    if (args.batch is not None and args.batch < 1) or (args.imgsz is not None and args.imgsz < 32):
+        raise UsageError("--batch must be >= 1 and --imgsz >= 32")
+    device = str(args.device)
+    if device != "cpu" and not (device == "cuda" or (device.startswith("cuda:") and device[5:].isdigit())):
+        raise UsageError(f"--device must be cpu, cuda or cuda:N, got {device!r}")
+    return ModelOptions(
+        path=args.model,
+        device=device,
+        imgsz=args.imgsz,
+        conf=args.conf,
+        iou=args.iou,
+        classes=[str(c) for c in args.classes],
+        batch=args.batch,
+        trust_model=args.trust_model,
+        save_detections=args.save_detections,
     )

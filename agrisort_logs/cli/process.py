@@ -11,6 +11,8 @@ from typing import Any
 from agrisort_logs.cli.common import (
     USER_ERRORS,
     config_from,
+    model_flags,
+    model_from,
     pairs,
     print_error,
     row_flags,
@@ -67,6 +69,7 @@ def register(sub: Any) -> None:
     r.add_argument("--json", action="store_true", help="print each run's summary as JSON")
     tracking_flags(r)
     row_flags(r)
+    model_flags(r)
     r.set_defaults(run=run)
 
 
@@ -96,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         config=config_from(args),
         progress=show_progress(args),
         rows=rows_from(args),
+        model=model_from(args),
     )
     if args.pair_tolerance_ms is not None:
         opts.pair_tolerance_s = args.pair_tolerance_ms / 1000

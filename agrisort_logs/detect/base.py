@@ -14,8 +14,9 @@ from agrisort_logs.recording.images import ImageMessage
 
 __all__ = ["DetectionKind", "DetectionSource", "Detections", "Frame"]
 
-DetectionKind = Literal["topic", "file"]
-"""Where a camera's detections come from: a Detection2DArray topic of the recording, or a MOT det.txt."""
+DetectionKind = Literal["topic", "file", "model"]
+"""Where a camera's detections come from: a Detection2DArray topic of the recording, a MOT det.txt, or a
+model the tool runs."""
 
 
 @dataclass(frozen=True)

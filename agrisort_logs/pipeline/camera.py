@@ -8,7 +8,14 @@ from pathlib import Path
 from typing import Any
 
 from agrisort_logs.count import HeldTracks
-from agrisort_logs.detect import DetectionSource, FileDetections, Frame, TopicDetections, valid_detections
+from agrisort_logs.detect import (
+    DetectionSource,
+    FileDetections,
+    Frame,
+    ModelDetections,
+    TopicDetections,
+    valid_detections,
+)
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
 from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessage
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
@@ -52,6 +59,7 @@ class Camera:
         self.earlier: dict[int, tuple[int, int]] = {}  # tracker frame index -> (frame index, stamp)
         self.row = RowFrame()  # every tracked frame's transform to the row frame
         self.held: HeldTracks | None = None  # the tracks held for the offline stitching pass
+        self.colour = False  # decode in colour at full size (a model detects on it)
         self.stitched: StitchResult | None = None
 
     def on_image(self, msg: RawMessage, img: ImageMessage) -> None:
@@ -140,6 +148,8 @@ class Cameras:
         max_pending: Frames of one camera held while waiting for their detections.
         max_pending_bytes: Bytes of image data of one camera held while waiting.
         tolerance_ns: Largest stamp difference between an image and its detections message.
+        model: What the detector run on every camera is (``process --model``); None: detections come
+            from the recording or det.txt files.
 
     Raises:
         TopicError: A topic asked for is missing, or no camera can be chosen.
@@ -160,9 +170,12 @@ class Cameras:
         max_pending: int,
         max_pending_bytes: int,
         tolerance_ns: int,
+        model: str | None = None,
     ) -> None:
         infos = pick_cameras(rec, decoder, image_topics)
-        det_topics = detection_topics(rec, infos, detections_topics, detections_files)
+        det_topics = (
+            {} if model is not None else detection_topics(rec, infos, detections_topics, detections_files)
+        )
         files = dict(detections_files)
         if "" in files:
             files[infos[0].topic] = files.pop("")
@@ -170,13 +183,16 @@ class Cameras:
         self.by_detections: dict[int, list[Camera]] = {}
         for info in infos:
             source: DetectionSource
-            if info.topic in det_topics:
+            if model is not None:
+                source = ModelDetections(model)
+            elif info.topic in det_topics:
                 det = det_topics[info.topic]
                 ids = frozenset(t.id for t in rec.topics.values() if t.topic == det.topic)
                 source = TopicDetections(det.topic, ids, tolerance_ns, max_pending, max_pending_bytes)
             else:
                 source = FileDetections(files[info.topic], max_pending, max_pending_bytes)
-            cam = Camera(info, source, config, work_width)
+            cam = Camera(info, source, config, 0 if model is not None else work_width)
+            cam.colour = model is not None  # the detector needs the full colour image
             for i in sorted(source.topic_ids):
                 self.by_detections.setdefault(i, []).append(cam)
             for t in rec.topics.values():

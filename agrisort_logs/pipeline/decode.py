@@ -20,14 +20,18 @@ Decoded = Callable[[Camera, Frame, DecodedFrame | None, str], None]
 """Called with each frame in order: the decoded image, or None and the reason it failed."""
 
 
-def decode_for_tracking(img: ImageMessage, work_width: int) -> DecodedFrame:
+def decode_for_tracking(img: ImageMessage, work_width: int, colour: bool = False) -> DecodedFrame:
     """Decode an image as grey, a JPEG at the smallest DCT scale still ``work_width`` wide (0: full size).
+
+    ``colour``: decode in BGR at full size instead (a detector runs on it).
 
     Raises:
         FrameError: The data is corrupt.
         EncodingError: The encoding cannot be decoded.
     """
     reduce = 1
+    if colour:
+        return decode_image(img, grey=False)
     if img.compressed:
         size = jpeg_size(img.data if isinstance(img.data, bytes) else bytes(img.data[:65536]))
         if size is not None:
@@ -35,11 +39,11 @@ def decode_for_tracking(img: ImageMessage, work_width: int) -> DecodedFrame:
     return decode_image(img, grey=True, reduce=reduce)
 
 
-def _decode_timed(img: ImageMessage, work_width: int) -> _Result:
+def _decode_timed(img: ImageMessage, work_width: int, colour: bool = False) -> _Result:
     """Decode on a worker: (frame or None, the reason it failed, seconds spent)."""
     t0 = time.perf_counter()
     try:
-        return decode_for_tracking(img, work_width), "", time.perf_counter() - t0
+        return decode_for_tracking(img, work_width, colour), "", time.perf_counter() - t0
     except (FrameError, EncodingError) as err:
         return None, str(err), time.perf_counter() - t0
 
@@ -64,7 +68,9 @@ class DecodeQueue:
         """Queue frames for decoding; hands on the oldest ones while too many are in flight."""
         for f in frames:
             fut = (
-                self._pool.submit(_decode_timed, f.image, cam.work_width) if self._pool is not None else None
+                self._pool.submit(_decode_timed, f.image, cam.work_width, cam.colour)
+                if self._pool is not None
+                else None
             )
             self._inflight.append((cam, f, fut))
             while len(self._inflight) > self._depth:
@@ -84,7 +90,9 @@ class DecodeQueue:
     def _finish_one(self) -> None:
         cam, frame, fut = self._inflight.popleft()
         t0 = time.perf_counter()
-        decoded, why, spent = fut.result() if fut is not None else _decode_timed(frame.image, cam.work_width)
+        decoded, why, spent = (
+            fut.result() if fut is not None else _decode_timed(frame.image, cam.work_width, cam.colour)
+        )
         self._timings["decode"] += spent
         self._timings["decode_wait"] += time.perf_counter() - t0
         self._on_decoded(cam, frame, decoded, why)

@@ -13,23 +13,27 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow.parquet as pq
 
 from agrisort_logs import __version__
 from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, write_table
 from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
-from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame
+from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
 from agrisort_logs.pipeline.decode import DecodeQueue
+from agrisort_logs.pipeline.detecting import ModelStage
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import decode_detections, make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
 from tracker import TrackerConfig
+
+if TYPE_CHECKING:
+    from agrisort_logs.detect.yolo import YoloDetector
 
 __all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "RowOptions", "process_recording"]
 
@@ -54,6 +58,8 @@ class ProcessOptions:
             working width (False: full-size decode, which the estimator then shrinks).
         progress: Show a progress bar.
         rows: Which vineyard row each part of the recording belongs to, and where its depth is.
+        model: A detector to run on every frame of every camera (the recording's own detections topic,
+            if any, is then only copied).
     """
 
     image_topics: list[str] = field(default_factory=list)
@@ -67,6 +73,7 @@ class ProcessOptions:
     fast_decode: bool = True
     progress: bool = False
     rows: RowOptions = field(default_factory=RowOptions)
+    model: ModelOptions | None = None
 
 
 class _Run:
@@ -87,6 +94,7 @@ class _Run:
         t_start = time.perf_counter()
         opts, tm = self.opts, self.timings
         work_width = opts.config.cmc_work_width if opts.fast_decode else 0
+        self.detector = _open_model(opts.model)
         self.cams = Cameras(
             self.rec,
             self.decoder,
@@ -98,11 +106,13 @@ class _Run:
             opts.max_pending,
             opts.max_pending_bytes,
             round(opts.pair_tolerance_s * 1e9),
+            model=None if self.detector is None else f"model {self.detector.describe()}",
         )
         self.sensors = Sensors(self.rec, self.decoder, opts.rows, self.cams.all[0].info.topic, self.name)
         self.outputs = RunOutputs(self.rec, self.out_dir, self.store, self.name)
         try:
-            self.outputs.start([c.topics for c in self.cams.all])
+            save = opts.model is not None and opts.model.save_detections
+            self.outputs.start([c.topics for c in self.cams.all], detections=save)
             if opts.config.offline_stitch:
                 for i, cam in enumerate(self.cams.all):
                     cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool", cam.row)
@@ -135,7 +145,13 @@ class _Run:
     def _loop(self) -> None:
         """Read every message once: copy it, route images and detections, track what is settled."""
         rec, tm = self.rec, self.timings
-        queue = DecodeQueue(self.opts.decode_workers, self._track, tm)
+        queue = DecodeQueue(self.opts.decode_workers, self._decoded, tm)
+        m = self.opts.model
+        self.stage = (
+            ModelStage(self.detector, m.batch_size, self._track, tm)
+            if self.detector is not None and m is not None
+            else None
+        )
         bar = _progress(self.opts.progress, sum(t.count or 0 for t in rec.topics.values()), self.name)
         side = self.sensors.topic_ids
         try:
@@ -160,8 +176,12 @@ class _Run:
             for cam in self.cams.all:
                 queue.submit(cam, cam.source.ready(final=True))
             queue.drain()
+            if self.stage is not None:
+                self.stage.drain()
         finally:
             queue.close()
+            if self.stage is not None:
+                self.stage.close()
             if bar is not None:
                 bar.close()
 
@@ -196,7 +216,14 @@ class _Run:
             c.source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids), msg.log_time)
             queue.submit(c, c.source.ready(final=False))
 
-    def _track(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
+    def _decoded(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
+        """A decoded frame goes to the model (with ``--model``) or straight to tracking."""
+        if decoded is not None and self.stage is not None:
+            self.stage.add(cam, frame, decoded)
+        else:
+            self._track(cam, frame, decoded, why)
+
+    def _track(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str = "") -> None:
         """Track a decoded frame and write its outputs (a frame that did not decode is skipped)."""
         if decoded is None:
             cam.skip(self.rec.path, frame.index, frame.log_time, why, frame.stamp_ns)
@@ -207,6 +234,8 @@ class _Run:
         self.timings["track"] += t1 - t0
         d = frame.detections
         tables = self.outputs.tables
+        if self.outputs.saves_detections:
+            self.outputs.add_detections(cam.topics, frame.log_time, frame.stamp_ns, frame.frame_id, d)
         sizes = (
             self.sensors.sizes(frame.stamp_ns, tracks.boxes, (decoded.width, decoded.height))
             if cam is self.cams.all[0] and self.sensors.depth_topic
@@ -301,7 +330,26 @@ class _Run:
             tracker=asdict(self.opts.config),
             output_name=self.name,
             output_name_reason=self.name_reason,
+            detector={} if self.detector is None else self.detector.summary(),
         )
+
+
+def _open_model(model: ModelOptions | None) -> YoloDetector | None:
+    """Open ``process --model``'s detector (torch / onnxruntime are imported only then)."""
+    if model is None:
+        return None
+    from agrisort_logs.detect.yolo import load_detector
+
+    classes: list[int | str] = [int(c) if c.isdigit() else c for c in model.classes]
+    return load_detector(
+        model.path,
+        device=model.device,
+        imgsz=model.imgsz,
+        conf=model.conf,
+        iou=model.iou,
+        classes=classes or None,
+        trust_model=model.trust_model,
+    )
 
 
 def _check_outside(rec: Recording, out_dir: Path) -> None:

@@ -66,6 +66,7 @@ def encode_detections(
     scores: NDArray[Any],
     ids: list[str] | None = None,
     class_id: str = "grape",
+    class_ids: list[str] | None = None,
 ) -> bytes:
     """Serialise boxes as a ``vision_msgs/msg/Detection2DArray``.
 
@@ -87,6 +88,7 @@ def encode_detections(
         scores: ``(N,)`` scores.
         ids: ``N`` track ids as strings, or ``None`` for empty ids.
         class_id: Class of every detection.
+        class_ids: ``N`` classes, one per detection, instead (a model's).
 
     Returns:
         The serialised message.
@@ -102,9 +104,13 @@ def encode_detections(
     if len(track_ids) != n:
         raise MessageError(f"ids has {len(track_ids)} entries for {n} boxes")
 
+    classes = [class_id] * n if not class_ids else [str(c) for c in class_ids]
+    if len(classes) != n:
+        raise MessageError(f"class_ids has {len(classes)} entries for {n} boxes")
     detections: list[Any] = []
     centred = xyxy_to_cxcywh(arr).tolist()
-    for (cx, cy, w, h), score, track_id in zip(centred, score_arr.tolist(), track_ids, strict=True):
+    rows = zip(centred, score_arr.tolist(), track_ids, classes, strict=True)
+    for (cx, cy, w, h), score, track_id, class_id in rows:
         header = _header(store, ros_version, stamp_ns, frame_id)
         if ros_version == 2:
             center = new_message(

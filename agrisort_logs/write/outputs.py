@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys.store import Typestore
 
+from agrisort_logs.detect.base import Detections
 from agrisort_logs.errors import OutputError
 from agrisort_logs.recording import Recording, recording_stem
 from agrisort_logs.rosmsgs import ANNOTATIONS_TYPE, DETECTIONS_TYPE, encode_annotations, encode_detections
@@ -90,8 +91,10 @@ class CameraTopics:
         self.image_topic = image_topic
         self.annotations = f"{base}/agrisort/annotations"
         self.tracks = f"{base}/agrisort/tracks"
+        self.detections = f"{base}/agrisort/detections"
         self.annotations_id = -1
         self.tracks_id = -1
+        self.detections_id = -1  # written only with ``process --model --save-detections``
 
 
 def _annotated_writer(rec: Recording, out_dir: Path) -> AnnotatedWriter:
@@ -124,6 +127,7 @@ class RunOutputs:
         self.rec = rec
         self.out_dir = out_dir
         self.store = store
+        self.saves_detections = False
         _check_replaceable(out_dir)
         try:
             out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -162,14 +166,20 @@ class RunOutputs:
         """Where ``summary.json`` is written before :meth:`install`."""
         return self.staging / "summary.json"
 
-    def start(self, cameras: list[CameraTopics]) -> None:
-        """Register every input topic, each camera's output topics, and copy metadata and attachments."""
+    def start(self, cameras: list[CameraTopics], detections: bool = False) -> None:
+        """Register every input topic, each camera's output topics, and copy metadata and attachments.
+
+        ``detections``: also a topic per camera for the detections a model gave (``--save-detections``).
+        """
         w = self.writer
         for info in self.rec.topics.values():
             w.add_input_topic(info, self.store)
+        self.saves_detections = detections
         for cam in cameras:
             cam.annotations_id = w.add_output_topic(cam.annotations, ANNOTATIONS_TYPE, self.store)
             cam.tracks_id = w.add_output_topic(cam.tracks, DETECTIONS_TYPE, self.store)
+            if detections:
+                cam.detections_id = w.add_output_topic(cam.detections, DETECTIONS_TYPE, self.store)
         for name, data in self.rec.metadata():
             w.add_metadata(name, data)
         for att in self.rec.attachments():
@@ -204,6 +214,24 @@ class RunOutputs:
                 tracks.boxes,
                 np.where(tracks.coasting, 0.0, tracks.scores),
                 ids=[str(int(i)) for i in ids],
+            ),
+        )
+
+    def add_detections(
+        self, cam: CameraTopics, log_time: int, stamp_ns: int, frame_id: str, detections: Detections
+    ) -> None:
+        """Write a model's detections of one frame as a Detection2DArray message (class ids as ids)."""
+        self.writer.write(
+            cam.detections_id,
+            log_time,
+            encode_detections(
+                self.store,
+                self.rec.ros_version,
+                stamp_ns,
+                frame_id,
+                detections.boxes,
+                detections.scores,
+                class_ids=list(detections.class_ids) or None,
             ),
         )
 

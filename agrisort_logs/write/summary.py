@@ -60,6 +60,7 @@ class ProcessSummary:
     rows: dict[str, int] = field(default_factory=dict)
     unassigned_bunches: int = 0
     sensors: dict[str, Any] = field(default_factory=dict)
+    detector: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> str:
         """The summary as indented JSON."""
