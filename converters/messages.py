@@ -51,6 +51,8 @@ class SourceFrame:
         array: BGR pixels, or None when ``path`` is read.
         boxes: (N, 4) [x1, y1, x2, y2] in pixels.
         scores: (N,) scores.
+        offset_ns: Its stamp after the recording's start (a video's own timestamp), or None for
+            ``index / fps``.
     """
 
     index: int
@@ -58,6 +60,7 @@ class SourceFrame:
     array: NDArray[np.uint8] | None
     boxes: NDArray[np.float64]
     scores: NDArray[np.float64]
+    offset_ns: int | None = None
 
     def bgr(self) -> NDArray[np.uint8]:
         """The image as BGR pixels (the file decoded when the frame is a file).
