@@ -11,5 +11,6 @@ python -m pip install -q -e '.[bench]'
 bash benchmarks/install_peers.sh >/dev/null
 python benchmarks/tracking.py "$@"
 python benchmarks/rows.py
+python benchmarks/batch.py
 python benchmarks/gaps.py $([[ " $* " == *" --no-peers "* ]] && echo --no-peers)
 python benchmarks/process.py $([[ " $* " == *" --no-peers "* ]] && echo --no-peers)

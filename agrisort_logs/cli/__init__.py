@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from types import FrameType
 
 from agrisort_logs import __version__
-from agrisort_logs.cli import convert, demo, evaluate, inspect, process, report, track, yieldcmd
+from agrisort_logs.cli import batch, convert, demo, evaluate, inspect, process, report, track, yieldcmd
 from agrisort_logs.cli.common import USER_ERRORS, Command, Parser, print_error
 
 __all__ = ["Terminated", "build_parser", "main"]
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="agrisort-logs", description="Track grape bunches with AgriSORT and score the tracks.")
     p.add_argument("--version", action="version", version=f"agrisort-logs {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    for command in (track, evaluate, process, inspect, demo, yieldcmd, report, convert):
+    for command in (track, evaluate, process, inspect, demo, yieldcmd, report, convert, batch):
         command.register(sub)
     return p
 

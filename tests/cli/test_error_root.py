@@ -36,5 +36,5 @@ def test_every_subcommand_registers_itself(capsys: pytest.CaptureFixture[str]) -
         main(["--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    for name in ("track", "eval", "process", "inspect", "demo", "yield", "report", "convert"):
+    for name in ("track", "eval", "process", "inspect", "demo", "yield", "report", "convert", "batch"):
         assert name in out

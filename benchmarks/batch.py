@@ -1,0 +1,194 @@
+"""Batch benchmark: 8 recordings of 1280x720 JPEG frames on 1 and 2 local workers and a 2-CPU Ray cluster.
+
+    python benchmarks/batch.py [--recordings 8] [--frames 250] [--cache DIR] [--shared DIR] [--json FILE]
+
+Renders vinesim's bench.json (once, with the tracking benchmark's helpers), chains its sequences and cuts
+them into ``--recordings`` slices of ``--frames`` frames, each converted (once, cached under
+``$AGRISORT_CACHE/batch-bench`` or ``~/.cache/agrisort-logs/batch-bench``) into an MCAP recording with a
+JPEG CompressedImage topic (the file bytes as they are) and a Detection2DArray topic logged 50 ms after
+its image. Each case then runs :func:`agrisort_logs.batch.run_batch` over all of them into a fresh
+output folder, with the default process options, and reports:
+
+* wall time, from starting the engine (worker processes, or the Ray cluster) to the merged tables;
+* the engine's start alone (the Ray cluster's, or nothing for the local pool, whose workers start with
+  their first task);
+* speed-up over 1 local worker; frames per second in all, and per core (per worker); frames per CPU
+  second of the workers (their user + system time on the tasks: what other load on the machine
+  changes least);
+* per-task overhead: each task's round trip in the driver minus the time its worker spent on it (the
+  first task of each worker pays the worker's start and imports), mean and largest;
+* peak memory per worker: the largest VmHWM of the worker processes.
+
+Prints a markdown table and, with ``--json``, writes every result to a file. Nothing goes into the
+repository.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+CACHE_ROOT = Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs"))
+DEFAULT_CACHE = CACHE_ROOT / "batch-bench"
+DET_LATENCY_MS = 50
+
+
+def _slices(bench: Path, dest: Path, n_recs: int, frames: int) -> list[Path]:
+    """``n_recs`` MOT sequences of ``frames`` frames each: bench.json's sequences chained and cut."""
+    from agrisort_logs.mot import find_sequences, frame_paths, read_sequence_info
+
+    infos = [read_sequence_info(s) for s in find_sequences([bench])]
+    chained: list[tuple[Path, list[str], float]] = []  # frame, its det.txt lines (without frame), fps
+    for info in infos:
+        by_frame: dict[int, list[str]] = {}
+        for line in (info.path / "det" / "det.txt").read_text().splitlines():
+            if line.strip():
+                f, rest = line.split(",", 1)
+                by_frame.setdefault(int(f), []).append(rest)
+        for i, p in enumerate(frame_paths(info), start=1):
+            chained.append((p.resolve(), by_frame.get(i, []), info.frame_rate))
+    need = n_recs * frames
+    if len(chained) < need:
+        chained = (chained * (need // len(chained) + 1))[:need]  # repeated where the bench is short
+    out = []
+    for k in range(n_recs):
+        seq = dest / f"slice-{k}-of-{n_recs}x{frames}"
+        out.append(seq)
+        if (seq / "seqinfo.ini").is_file():
+            continue
+        tmp = seq.with_name(seq.name + ".partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        (tmp / "img1").mkdir(parents=True)
+        (tmp / "det").mkdir()
+        part = chained[k * frames : (k + 1) * frames]
+        with (tmp / "det" / "det.txt").open("w") as det:
+            for j, (path, dets, _) in enumerate(part, start=1):
+                (tmp / "img1" / f"{j:06d}.jpg").symlink_to(path)
+                det.writelines(f"{j},{rest}\n" for rest in dets)
+        (tmp / "seqinfo.ini").write_text(
+            f"[Sequence]\nname=slice{k}\nimDir=img1\nframeRate={part[0][2]:g}\nseqLength={frames}\n"
+            "imWidth=1280\nimHeight=720\nimExt=.jpg\n"
+        )
+        tmp.rename(seq)
+    return out
+
+
+def _recordings(seqs: list[Path], dest: Path) -> list[Path]:
+    """The cached recording of each slice (built when missing)."""
+    from converters.recording import sequence_to_recording
+
+    recs = []
+    for seq in seqs:
+        rec = dest / f"{seq.name}.mcap"
+        recs.append(rec)
+        if rec.is_file():
+            continue
+        print(f"writing {rec} ...", file=sys.stderr, flush=True)
+        tmp = rec.with_suffix(".partial.mcap")
+        sequence_to_recording(seq, tmp, detections_latency_ns=DET_LATENCY_MS * 1_000_000)
+        tmp.rename(rec)
+    return recs
+
+
+def _case(engine: str, workers: int, recs: list[Path], out: Path, temp: Path) -> dict[str, Any]:
+    """One batch over every recording into a fresh ``out``."""
+    from agrisort_logs.batch import BatchItem, BatchOptions, EngineSettings, create_executor, run_batch
+    from agrisort_logs.pipeline.process import ProcessOptions
+
+    shutil.rmtree(out, ignore_errors=True)
+    settings = EngineSettings(workers=workers, retries=0, temp_dir=temp if engine == "ray" else None)
+    t0 = time.perf_counter()
+    executor = create_executor(engine, settings)
+    t_start = time.perf_counter() - t0
+    try:
+        report = run_batch(
+            [BatchItem(r) for r in recs],
+            ProcessOptions(),
+            BatchOptions(out, engine, settings),
+            executor=executor,
+        )
+    finally:
+        executor.close()
+    wall = time.perf_counter() - t0
+    entries = list(report.entries.values())
+    failed = [e["name"] for e in entries if e["status"] != "done"]
+    if failed:
+        raise SystemExit(f"{engine} x{workers}: failed: {failed}")
+    frames = sum(e["frames"] for e in entries)
+    overheads = [e["timings_s"]["overhead"] for e in entries]
+    return {
+        "engine": engine,
+        "workers": workers,
+        "recordings": len(entries),
+        "frames": frames,
+        "wall_s": wall,
+        "engine_start_s": t_start,
+        "frames_per_s": frames / wall,
+        "frames_per_s_per_core": frames / wall / workers,
+        "task_s_mean": sum(e["timings_s"]["task"] for e in entries) / len(entries),
+        "frames_per_cpu_s": frames / sum(e["timings_s"]["cpu"] for e in entries),
+        "overhead_s_mean": sum(overheads) / len(overheads),
+        "overhead_s_max": max(overheads),
+        "peak_rss_mb_per_worker": max(e["worker"]["peak_rss_mb"] for e in entries),
+        "worker_pids": sorted({e["worker"]["pid"] for e in entries}),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--recordings", type=int, default=8, help="recordings in the batch (8)")
+    ap.add_argument("--frames", type=int, default=250, help="frames per recording (250)")
+    ap.add_argument("--no-ray", action="store_true", help="skip the Ray case")
+    ap.add_argument("--json", type=Path, help="also write every result to this file")
+    ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"(default {DEFAULT_CACHE})")
+    ap.add_argument("--shared", type=Path, default=REPO.parent / "shared", help="the folder with vinesim/")
+    args = ap.parse_args()
+
+    from benchmarks.tracking import DEFAULT_CACHE as BENCH
+    from benchmarks.tracking import render
+
+    render(args.shared, BENCH)
+    args.cache.mkdir(parents=True, exist_ok=True)
+    recs = _recordings(_slices(BENCH, args.cache, args.recordings, args.frames), args.cache)
+    cases = [("local", 1), ("local", 2)] + ([] if args.no_ray else [("ray", 2)])
+    results = []
+    with tempfile.TemporaryDirectory(prefix="bb", dir="/tmp") as tmp:
+        for engine, workers in cases:
+            print(f"running {engine} x{workers} ...", file=sys.stderr, flush=True)
+            results.append(_case(engine, workers, recs, Path(tmp) / f"out-{engine}-{workers}", Path(tmp)))
+    base = results[0]["wall_s"]
+    print(
+        f"\nBatch of {args.recordings} recordings x {args.frames} frames, 1280x720 JPEG (vinesim bench.json "
+        f"slices), default options; {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}\n"
+    )
+    print(
+        "| engine | workers | frames | wall s | engine start s | speed-up | frames/s | frames/s per core "
+        "| frames per CPU-s | overhead s/task (mean, max) | peak RSS per worker MB |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in results:
+        print(
+            f"| {r['engine']} | {r['workers']} | {r['frames']} | {r['wall_s']:.1f} "
+            f"| {r['engine_start_s']:.1f} "
+            f"| {base / r['wall_s']:.2f}x | {r['frames_per_s']:.0f} | {r['frames_per_s_per_core']:.0f} "
+            f"| {r['frames_per_cpu_s']:.0f} "
+            f"| {r['overhead_s_mean']:.2f}, {r['overhead_s_max']:.2f} | {r['peak_rss_mb_per_worker']:.0f} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
