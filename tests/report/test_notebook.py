@@ -154,11 +154,11 @@ def default_run(root: Path) -> nbformat.NotebookNode:
 
 
 def live_children() -> list[psutil.Process]:
-    """This process's children still running (a kernel left behind would be one)."""
+    """This process's kernels still running (other tests' workers, Ray's say, are not counted)."""
     out = []
     for p in psutil.Process().children(recursive=True):
         try:
-            if p.status() != psutil.STATUS_ZOMBIE:
+            if p.status() != psutil.STATUS_ZOMBIE and "ipykernel" in " ".join(p.cmdline()):
                 out.append(p)
         except psutil.NoSuchProcess:
             pass
