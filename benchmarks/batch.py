@@ -47,15 +47,12 @@ DET_LATENCY_MS = 50
 def _slices(bench: Path, dest: Path, n_recs: int, frames: int) -> list[Path]:
     """``n_recs`` MOT sequences of ``frames`` frames each: bench.json's sequences chained and cut."""
     from agrisort_logs.mot import find_sequences, frame_paths, read_sequence_info
+    from benchmarks.process import det_lines_by_frame
 
     infos = [read_sequence_info(s) for s in find_sequences([bench])]
     chained: list[tuple[Path, list[str], float]] = []  # frame, its det.txt lines (without frame), fps
     for info in infos:
-        by_frame: dict[int, list[str]] = {}
-        for line in (info.path / "det" / "det.txt").read_text().splitlines():
-            if line.strip():
-                f, rest = line.split(",", 1)
-                by_frame.setdefault(int(f), []).append(rest)
+        by_frame = det_lines_by_frame(info.path / "det" / "det.txt")
         for i, p in enumerate(frame_paths(info), start=1):
             chained.append((p.resolve(), by_frame.get(i, []), info.frame_rate))
     need = n_recs * frames

@@ -190,6 +190,16 @@ def _child(kind: str, inp: Path, out: Path) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- building the recordings
 
 
+def det_lines_by_frame(path: Path) -> dict[int, list[str]]:
+    """A det.txt's lines by frame number, each without its frame field (to write them renumbered)."""
+    by_frame: dict[int, list[str]] = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            f, rest = line.split(",", 1)
+            by_frame.setdefault(int(f), []).append(rest)
+    return by_frame
+
+
 def _combined_sequence(bench: Path, dest: Path, n: int) -> Path:
     """One MOT sequence of ``n`` frames: bench.json's sequences chained (and repeated) as symlinks."""
     from agrisort_logs.mot import find_sequences, frame_paths, read_sequence_info
@@ -206,11 +216,7 @@ def _combined_sequence(bench: Path, dest: Path, n: int) -> Path:
     with (tmp / "det" / "det.txt").open("w") as det:
         while k < n:
             for info in infos:
-                by_frame: dict[int, list[str]] = {}
-                for line in (info.path / "det" / "det.txt").read_text().splitlines():
-                    if line.strip():
-                        f, rest = line.split(",", 1)
-                        by_frame.setdefault(int(f), []).append(rest)
+                by_frame = det_lines_by_frame(info.path / "det" / "det.txt")
                 for i, p in enumerate(frame_paths(info), start=1):
                     if k >= n:
                         break

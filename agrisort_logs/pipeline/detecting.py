@@ -15,14 +15,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agrisort_logs.detect import Detections, Frame
+from agrisort_logs.detect import Detections, Frame, ModelOptions
 from agrisort_logs.recording.images import DecodedFrame
 
 if TYPE_CHECKING:
     from agrisort_logs.detect.yolo import YoloDetector
     from agrisort_logs.pipeline.camera import Camera
 
-__all__ = ["ModelStage"]
+__all__ = ["ModelStage", "open_model"]
 
 _Item = tuple["Camera", Frame, DecodedFrame]
 Ready = Callable[["Camera", Frame, DecodedFrame], None]
@@ -92,3 +92,21 @@ class ModelStage:
     def close(self) -> None:
         """Stop the worker (frames not handed on are dropped)."""
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def open_model(model: ModelOptions | None) -> YoloDetector | None:
+    """Open ``process --model``'s detector (torch / onnxruntime are imported only then)."""
+    if model is None:
+        return None
+    from agrisort_logs.detect.yolo import load_detector
+
+    classes: list[int | str] = [int(c) if c.isdigit() else c for c in model.classes]
+    return load_detector(
+        model.path,
+        device=model.device,
+        imgsz=model.imgsz,
+        conf=model.conf,
+        iou=model.iou,
+        classes=classes or None,
+        trust_model=model.trust_model,
+    )

@@ -13,7 +13,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import pyarrow.parquet as pq
 
@@ -24,16 +24,13 @@ from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelO
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import Camera, Cameras
 from agrisort_logs.pipeline.decode import DecodeQueue
-from agrisort_logs.pipeline.detecting import ModelStage
+from agrisort_logs.pipeline.detecting import ModelStage, open_model
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import decode_detections, make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
 from tracker import TrackerConfig
-
-if TYPE_CHECKING:
-    from agrisort_logs.detect.yolo import YoloDetector
 
 __all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "RowOptions", "process_recording"]
 
@@ -94,7 +91,7 @@ class _Run:
         t_start = time.perf_counter()
         opts, tm = self.opts, self.timings
         work_width = opts.config.cmc_work_width if opts.fast_decode else 0
-        self.detector = _open_model(opts.model)
+        self.detector = open_model(opts.model)
         self.cams = Cameras(
             self.rec,
             self.decoder,
@@ -332,24 +329,6 @@ class _Run:
             output_name_reason=self.name_reason,
             detector={} if self.detector is None else self.detector.summary(),
         )
-
-
-def _open_model(model: ModelOptions | None) -> YoloDetector | None:
-    """Open ``process --model``'s detector (torch / onnxruntime are imported only then)."""
-    if model is None:
-        return None
-    from agrisort_logs.detect.yolo import load_detector
-
-    classes: list[int | str] = [int(c) if c.isdigit() else c for c in model.classes]
-    return load_detector(
-        model.path,
-        device=model.device,
-        imgsz=model.imgsz,
-        conf=model.conf,
-        iou=model.iou,
-        classes=classes or None,
-        trust_model=model.trust_model,
-    )
 
 
 def _check_outside(rec: Recording, out_dir: Path) -> None:

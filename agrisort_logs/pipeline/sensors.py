@@ -31,7 +31,7 @@ from agrisort_logs.count import (
 )
 from agrisort_logs.errors import EncodingError, FrameError, MessageError, TopicError, UsageError
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
-from agrisort_logs.recording.images import IMAGE_TYPES, image_message
+from agrisort_logs.recording.images import IMAGE_TYPES, image_message, stamp_ns
 
 __all__ = ["DEPTH_TOLERANCE_NS", "RowOptions", "Sensors"]
 
@@ -283,10 +283,4 @@ class Sensors:
 def _stamp(obj: Any, log_time: int) -> int:
     """A message's header stamp in ns (its log time where it has no header, or a zero stamp)."""
     header = getattr(obj, "header", None)
-    if header is None:
-        return log_time
-    st = header.stamp
-    sec = getattr(st, "sec", getattr(st, "secs", 0))
-    nsec = getattr(st, "nanosec", getattr(st, "nsecs", 0))
-    ns = int(sec) * 1_000_000_000 + int(nsec)
-    return ns or log_time
+    return (stamp_ns(header.stamp) if header is not None else 0) or log_time

@@ -34,6 +34,7 @@ __all__ = [
     "ImageMessage",
     "image_kind",
     "image_message",
+    "stamp_ns",
 ]
 
 ImageKind = Literal["color", "grey", "depth"]
@@ -117,7 +118,8 @@ class ImageMessage:
     frame_id: str = ""
 
 
-def _stamp(obj: Any) -> int:
+def stamp_ns(obj: Any) -> int:
+    """A ROS time (``sec``/``nanosec`` or ROS 1's ``nsec``; a JSON dict too) in nanoseconds; None is 0."""
     if obj is None:
         return 0
     if isinstance(obj, Mapping):
@@ -224,7 +226,7 @@ def image_message(msgtype: str, msg: Any, *, encoding: str = "cdr") -> ImageMess
         if encoding == "json":
             if not isinstance(msg, Mapping):
                 raise FrameError("JSON image message must be an object")
-            stamp = _stamp(msg.get("timestamp", msg.get("header", {}).get("stamp")))
+            stamp = stamp_ns(msg.get("timestamp", msg.get("header", {}).get("stamp")))
             data = base64.b64decode(msg.get("data", ""))
             if msgtype in COMPRESSED_TYPES:
                 return ImageMessage(True, str(msg.get("format", "")), data, stamp_ns=stamp)
@@ -238,7 +240,7 @@ def image_message(msgtype: str, msg: Any, *, encoding: str = "cdr") -> ImageMess
                 stamp_ns=stamp,
             )
         header = getattr(msg, "header", None)
-        stamp = _stamp(
+        stamp = stamp_ns(
             getattr(header, "stamp", None) if header is not None else getattr(msg, "timestamp", None)
         )
         frame_id = str(
