@@ -146,8 +146,9 @@ def annotated_to_mot(annotated: Path, out: Path, image_topic: str | None = None)
     """Write the tracks of an annotated recording (its ``<image>/agrisort/tracks`` topic) as MOT results.
 
     Frame = the image's index on its topic + 1, as :func:`converters.tables.tracks_to_mot` numbers
-    tracks.parquet; coasting tracks have score 0. Boxes that a tracker preset with backfill adds to earlier
-    frames are only in tracks.parquet: score that table when it is there.
+    tracks.parquet; coasting tracks have score 0. The boxes a tracker preset with backfill adds to earlier
+    frames are in those frames' messages, as in tracks.parquet (an annotated recording from an older
+    agrisort-logs may lack them: score tracks.parquet when it is there).
 
     Args:
         annotated: annotated.mcap or annotated.bag, or the processed folder holding it.

@@ -203,7 +203,7 @@ def render_tracks(
         width: Scale the frames to this width (the height in proportion), e.g. for a small picture.
         frame: The frame saved as ``png``: its 0-based index on the camera's topic (tracks.parquet's
             ``frame_index``).
-        png: Where that frame goes, as a PNG.
+        png: Where that frame goes: a PNG, or a JPEG (quality 85) where the name ends in .jpg or .jpeg.
 
     Returns:
         What was written.
@@ -290,9 +290,11 @@ def _render(
                 writer.write(img)
                 written += 1
             if k == frame and png is not None:
-                ok, buf = cv2.imencode(".png", img)
+                jpeg = png.suffix.lower() in (".jpg", ".jpeg")
+                params = [cv2.IMWRITE_JPEG_QUALITY, 85] if jpeg else []
+                ok, buf = cv2.imencode(".jpg" if jpeg else ".png", img, params)
                 if not ok:
-                    raise VideoError(f"{png}: cannot encode frame {k} as PNG")
+                    raise VideoError(f"{png}: cannot encode frame {k} as {'JPEG' if jpeg else 'PNG'}")
                 write_atomic(png, bytes(buf), what="the frame", hint="check the PNG path")
                 saved = True
                 if out is None:

@@ -480,3 +480,6 @@ FOXY_VISION_MSGS = {
 
 OUTPUT_TABLES = ("bunches.parquet", "detections.parquet", "motion.parquet", "tracks.parquet", "yield.parquet")
 """The Parquet files of a processed recording's folder."""
+
+OUTPUT_FILES = (*OUTPUT_TABLES, "foxglove-layout.json", "summary.json")
+"""Every file of a processed recording's folder but the annotated recording (annotated.mcap or .bag)."""

@@ -1,27 +1,48 @@
-"""The ``agrisort-logs`` command line: one module per subcommand, each registering its own parser."""
+# PYTHON_ARGCOMPLETE_OK  (argcomplete's global completion looks for this in the console script's module)
+"""The ``agrisort-logs`` command line: one module per subcommand, each registering its own parser.
+
+Exit codes: 0 done; 1 some inputs failed and the others were done (``process``, ``batch``, ``track``); 2 a
+usage or input error stopped the command; 130 Ctrl-C; 143 SIGTERM.
+"""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import threading
 from collections.abc import Sequence
 from types import FrameType
 
 from agrisort_logs import __version__
-from agrisort_logs.cli import batch, convert, demo, evaluate, inspect, process, report, track, yieldcmd
-from agrisort_logs.cli.common import USER_ERRORS, Command, Parser, print_error
+from agrisort_logs.cli import (
+    batch,
+    completion,
+    convert,
+    demo,
+    evaluate,
+    inspect,
+    process,
+    report,
+    track,
+    yieldcmd,
+)
+from agrisort_logs.cli.common import EXIT_CODES_MAIN, USER_ERRORS, Command, Parser, print_error
 
 __all__ = ["Terminated", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand."""
-    p = Parser(prog="agrisort-logs", description="Track grape bunches with AgriSORT and score the tracks.")
+    p = Parser(
+        prog="agrisort-logs",
+        description="Track grape bunches with AgriSORT and score the tracks.",
+        epilog=EXIT_CODES_MAIN,
+    )
     p.add_argument("--version", action="version", version=f"agrisort-logs {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    for command in (track, evaluate, process, inspect, demo, yieldcmd, report, convert, batch):
+    for command in (demo, inspect, process, yieldcmd, report, batch, convert, track, evaluate, completion):
         command.register(sub)
     return p
 
@@ -35,9 +56,19 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (2 on bad input, 130 on Ctrl-C, 143 on SIGTERM)."""
+    """Run the command line; returns the exit code.
+
+    0 done; 1 some inputs failed (the others were done); 2 a usage or input error stopped the command;
+    130 Ctrl-C; 143 SIGTERM. Under the shell's tab completion (``_ARGCOMPLETE`` set), prints the
+    completions and exits instead.
+    """
+    parser = build_parser()
+    if "_ARGCOMPLETE" in os.environ:  # the shell asks for completions (agrisort-logs completion SHELL)
+        import argcomplete
+
+        argcomplete.autocomplete(parser)
     logging.basicConfig(level=logging.WARNING, format="agrisort-logs: warning: %(message)s")
-    args = build_parser().parse_args(argv)
+    args = parser.parse_args(argv)
     run: Command = args.run
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None

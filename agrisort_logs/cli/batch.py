@@ -8,10 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from agrisort_logs.cli.common import (
+    EXIT_CODES_INPUTS,
     config_from,
     model_flags,
     model_from,
     pairs,
+    print_error,
     row_flags,
     rows_from,
     tracking_flags,
@@ -28,8 +30,9 @@ def register(sub: Any) -> None:
         help="process many recordings (resumable), on a local process pool or a Ray cluster; merged tables",
         description="Process every recording of the inputs into OUT/<name>/ as `process` does, skipping "
         "those whose outputs are current (same recording, same settings); then write the merged "
-        "OUT/bunches.parquet and OUT/yield.parquet and OUT/batch.json. Exit code 1 when some recording "
-        "failed (its error is in batch.json), 2 on a usage error.",
+        "OUT/bunches.parquet and OUT/yield.parquet and OUT/batch.json. A recording that fails is named on "
+        "stderr and in batch.json (its error) and leaves no outputs; the others still run.",
+        epilog=EXIT_CODES_INPUTS,
     )
     b.add_argument(
         "inputs",
@@ -152,6 +155,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(report.to_json() + "\n")
     else:
         sys.stdout.write(_table(list(report.entries.values())))
+    for e in report.entries.values():
+        if e["status"] == "failed":
+            error = " ".join(str(e["error"] or "failed").split())
+            print_error(error if e["recording"] in error else f"{e['recording']}: {error}")
     totals = report.totals()
     print(
         f"batch: {totals['done']} done, {totals['skipped']} skipped, {totals['failed']} failed; "

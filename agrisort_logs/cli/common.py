@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from agrisort_logs.errors import AgrisortLogsError, UsageError
 from tracker import CMC_METHODS, PRESETS, TrackerConfig, TrackerError
@@ -16,6 +16,9 @@ if TYPE_CHECKING:
     from agrisort_logs.pipeline.sensors import RowOptions
 
 __all__ = [
+    "EXIT_CODES",
+    "EXIT_CODES_INPUTS",
+    "EXIT_CODES_MAIN",
     "USER_ERRORS",
     "Command",
     "Parser",
@@ -34,6 +37,23 @@ __all__ = [
 USER_ERRORS: tuple[type[Exception], ...] = (AgrisortLogsError, TrackerError)
 """The error roots the command line reports as one line with exit code 2 (converters' errors included)."""
 
+_STOPPED = (
+    "2 usage or input error (the command stopped; one line on stderr says why), 130 Ctrl-C, 143 SIGTERM"
+)
+EXIT_CODES = f"exit codes: 0 done, {_STOPPED}"
+"""The ``--help`` epilog of a command of one input (the default of :class:`Parser`)."""
+EXIT_CODES_INPUTS = (
+    "exit codes: 0 every input done, 1 some inputs failed (one line on stderr each, naming it; the others "
+    f"were done), {_STOPPED}"
+)
+"""The ``--help`` epilog of a command that goes on past a failed input (process, batch, track)."""
+EXIT_CODES_MAIN = (
+    "exit codes: 0 done, 1 some inputs failed (process, batch, track: the others were done), "
+    f"{_STOPPED}. Tab completion: eval \"$(agrisort-logs completion bash)\" (or zsh; fish: "
+    "agrisort-logs completion fish | source)."
+)
+"""The ``--help`` epilog of ``agrisort-logs`` itself."""
+
 Command = Callable[[argparse.Namespace], int]
 """A subcommand's entry point: the parsed arguments in, the exit code out."""
 
@@ -49,7 +69,14 @@ def print_error(err: BaseException | str) -> None:
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, like every other error of the tool."""
+    """An argument parser whose errors are one line, like every other error of the tool.
+
+    Its ``--help`` ends with the exit codes (:data:`EXIT_CODES` unless an ``epilog`` is given).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("epilog", EXIT_CODES)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         """Exit with code 2 and a one-line message naming the help to read."""

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import textwrap
 from pathlib import Path
 from typing import Any
 
+from agrisort_logs.cli.common import EXIT_CODES
 from agrisort_logs.errors import UsageError
 
 __all__ = ["register", "run"]
@@ -37,6 +39,7 @@ def register(sub: Any) -> None:
         help="convert recordings (ROS 1 <-> ROS 2), footage into recordings, tracks into MOT files or an MP4",
         description=_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=textwrap.fill(EXIT_CODES, 80),  # the raw formatter does not wrap it
     )
     c.add_argument("src", type=Path, metavar="SRC", help="the input (only ever read)")
     c.add_argument(
@@ -73,7 +76,9 @@ def register(sub: Any) -> None:
     vid.add_argument(
         "--frame", type=int, metavar="N", help="the frame (0-based frame_index) saved with --png"
     )
-    vid.add_argument("--png", type=Path, metavar="PATH", help="save frame N there as a PNG")
+    vid.add_argument(
+        "--png", type=Path, metavar="PATH", help="save frame N there as a PNG (a JPEG if PATH ends in .jpg)"
+    )
     c.add_argument("--label", metavar="NAME", help="CVAT: keep only the boxes of this label")
     c.set_defaults(run=run)
 

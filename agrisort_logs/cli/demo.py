@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from agrisort_logs.cli.common import config_from, show_progress, tracking_flags
 
-__all__ = ["register"]
+__all__ = ["register", "run"]
 
 
 def register(sub: Any) -> None:
@@ -17,18 +18,30 @@ def register(sub: Any) -> None:
     d = sub.add_parser(
         "demo",
         help="write a synthetic field recording (ROS 2 MCAP), process it end to end and score the tracks",
+        description="Render a synthetic vineyard row, record it as a ROS 2 MCAP field recording (camera, "
+        "detections, depth, GNSS, row topic), process it as `process` does and score the tracks against "
+        "the row's ground truth; print the steps, the yield table beside the truth, and the scores.",
     )
     d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: out/demo)")
+    d.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON document (recording, outputs, yield with the truth, scores); the steps go to "
+        "stderr",
+    )
     tracking_flags(d)
     d.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render, record, process and score; print the steps and the scores."""
+    """Render, record, process and score; print the steps and the scores (or one JSON document)."""
     from agrisort_logs.pipeline import demo
     from agrisort_logs.pipeline.process import ProcessOptions
 
     opts = ProcessOptions(config=config_from(args), progress=show_progress(args))
-    report = demo.run_demo(args.out, opts, sys.stdout)
-    print(report.to_markdown())
+    made = demo.demo_run(args.out, opts, sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(made.as_dict(), indent=2))
+    else:
+        print(made.scores.to_markdown())
     return 0

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from agrisort_logs.cli.common import (
+    EXIT_CODES_INPUTS,
     USER_ERRORS,
     config_from,
     model_flags,
@@ -32,6 +35,10 @@ def register(sub: Any) -> None:
     r = sub.add_parser(
         "process",
         help="track the cameras of recordings (MCAP, ROS 2 bag, ROS 1 bag); write annotated copies, tables",
+        description="Track the cameras of each recording into OUT/<name>/: an annotated copy, Parquet tables "
+        "and summary.json. A recording that fails (corrupt, no such topic ...) is named on stderr and "
+        "leaves no outputs; the others still run.",
+        epilog=EXIT_CODES_INPUTS,
     )
     r.add_argument(
         "recordings", nargs="+", type=Path, metavar="RECORDING", help=".mcap file, ROS 2 bag folder or .bag"
@@ -66,7 +73,12 @@ def register(sub: Any) -> None:
         metavar="MS",
         help="largest difference between an image's header stamp and its detections' (default: 1 ms)",
     )
-    r.add_argument("--json", action="store_true", help="print each run's summary as JSON")
+    r.add_argument(
+        "--json",
+        action="store_true",
+        help="print each recording's summary.json instead of the table: one JSON object per line "
+        "(JSON lines)",
+    )
     tracking_flags(r)
     row_flags(r)
     model_flags(r)
@@ -86,7 +98,14 @@ def _distinct(paths: list[Path]) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Process each recording; a failed one is reported and the others still run (exit code 2)."""
+    """Process each recording; a failed one is reported and the others still run.
+
+    Returns:
+        0 when every recording was processed, 1 when some failed (each named on standard error).
+
+    Raises:
+        UsageError: A flag is wrong or a recording is missing (before any is processed).
+    """
     from agrisort_logs.pipeline.naming import output_names
     from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 
@@ -109,6 +128,12 @@ def run(args: argparse.Namespace) -> int:
         if key in opts.detections_topics:
             raise UsageError(f"both --detections and --detections-topic given for {key or 'the camera'}")
     recordings = _distinct(args.recordings)
+    missing = [rec for rec in recordings if not rec.exists()]
+    if missing:  # a typo: said before hours of processing, and nothing is done
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise UsageError(
+            f"{missing[0]}: no such file or folder{more}; give an .mcap file, a ROS 2 bag folder or a .bag"
+        )
     failed = 0
     header = not args.json
     for rec, (name, reason) in zip(recordings, output_names(recordings), strict=True):
@@ -117,11 +142,11 @@ def run(args: argparse.Namespace) -> int:
         try:
             summary = process_recording(rec, args.out, opts, name=name, name_reason=reason)
         except USER_ERRORS as err:
-            print_error(err)
+            print_error(err if str(rec) in str(err) else f"{rec}: {err}")
             failed += 1
             continue
         if args.json:
-            print(summary.to_json(), flush=True)
+            print(json.dumps(asdict(summary)), flush=True)
             continue
         if header:  # only above a first row: errors alone print no empty table
             print(
@@ -132,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
             header = False
         for cam in summary.cameras:
             print(
-                f"| {Path(summary.recording).name} | {cam.image_topic} | {cam.frames_read} | "
+                f"| {Path(summary.recording).name or Path(summary.recording).resolve().name} | "
+                f"{cam.image_topic} | {cam.frames_read} | "
                 f"{cam.frames_decoded} | "
                 f"{cam.frames_skipped} | {cam.tracks} | {summary.bunches} | "
                 f"{summary.timings_s.get('frames_per_s', 0):.1f} | "
@@ -140,4 +166,4 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
         print(f"outputs: {Path(summary.outputs['summary']).parent}", file=sys.stderr)
-    return 2 if failed else 0
+    return 1 if failed else 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -50,12 +51,17 @@ def register(sub: Any) -> None:
         metavar="NAME",
         help="the recording whose tracks the timeline draws (default: the first folder's)",
     )
+    r.add_argument(
+        "--json",
+        action="store_true",
+        help='print the files written as JSON: {"html": ..., "notebook": ..., "figures": [...]}',
+    )
     r.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute the notebook on OUT; write the page (and the figures and notebook asked for)."""
-    from agrisort_logs.report.notebook import require_extra, run_notebook, write_notebook
+    from agrisort_logs.report.notebook import FIGURE_FILES, require_extra, run_notebook, write_notebook
 
     require_extra()
     if args.html.is_dir():
@@ -67,5 +73,15 @@ def run(args: argparse.Namespace) -> int:
         written.append(args.notebook)
     if args.figures is not None:
         written.append(args.figures)
+    if args.json:
+        figures = None
+        if args.figures is not None:
+            figures = [str(f) for f in (args.figures / n for n in FIGURE_FILES.values()) if f.is_file()]
+        payload = {
+            "html": str(args.html),
+            "notebook": None if args.notebook is None else str(args.notebook),
+            "figures": figures,
+        }
+        print(json.dumps(payload, indent=2))
     print(f"report: {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0

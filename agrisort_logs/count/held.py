@@ -2,14 +2,20 @@
 
 During the pass each tracked frame is spooled to a file (its reported tracks, backfilled boxes and where
 its messages go), and only what stitching needs stays in memory: every matched box's frame, id and box,
-and the row frame. :meth:`HeldTracks.replay` then yields every frame again with the final ids, in the
-order it was tracked, for the writers. A coasting box whose final id has a matched box in that frame
-(the two tracklets of one bunch overlapping by a coasting tail) is dropped.
+the row frame, and per frame the earliest frame its backfilled boxes go to. :meth:`HeldTracks.replay`
+then yields every frame again with the final ids, in the order it was tracked, for the writers, with the
+boxes backfilled into it later (when their track was confirmed) among its tracks: the messages of a
+frame show every box tracks.parquet has for it. A frame waits only until the last frame that backfills
+into it has been read back (a few frames: the confirmation delay), so the replay holds a short window,
+never the recording. A coasting box whose final id has a matched box in that frame (the two tracklets of
+one bunch overlapping by a coasting tail) is dropped.
 """
 
 from __future__ import annotations
 
 import pickle
+from array import array
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -35,6 +41,8 @@ class HeldFrame:
         stamp_ns: Its header stamp.
         frame_id: Its header frame id.
         tracks: The reported tracks (final ids once replayed); backfilled boxes carry frame indexes.
+            Replayed, the tracks also hold the boxes backfilled into this frame (matched, det_index -1),
+            and ``backfill`` is empty (it keeps only a box whose frame was not held).
         earlier: (frame index, stamp) of the backfilled boxes' frames, by tracker frame index.
         sizes: (M, 3) depth_m, width_cm, height_cm of each reported track (NaN: unknown), or None.
     """
@@ -64,6 +72,7 @@ class HeldTracks:
         self._ids: list[NDArray[np.int64]] = []
         self._boxes: list[NDArray[np.float32]] = []
         self._tracker_frames = 0
+        self._reach = array("q")  # per frame: the earliest tracker frame its backfilled boxes go to
 
     def add(self, held: HeldFrame) -> None:
         """Spool one tracked frame and keep its matched boxes for stitching."""
@@ -83,13 +92,22 @@ class HeldTracks:
         bf = np.array([b.box for b in t.backfill], np.float32).reshape(-1, 4)
         self._boxes.extend([t.boxes[matched].astype(np.float32), bf])
         self._tracker_frames += 1
+        self._reach.append(min((b.frame_index for b in t.backfill), default=k))
         pickle.dump(held, self._fh, protocol=pickle.HIGHEST_PROTOCOL)
 
     def stitch(self, config: TrackerConfig) -> StitchResult:
-        """Decide the final ids (:func:`tracker.stitch.stitch` in the row frame)."""
+        """Decide the final ids (:func:`tracker.stitch.stitch` in the row frame).
+
+        Without ``config.offline_stitch`` every tracklet keeps its id (the frames are held only to place
+        their backfilled boxes).
+        """
         frames = np.concatenate(self._frames) if self._frames else np.zeros(0, np.int64)
         ids = np.concatenate(self._ids) if self._ids else np.zeros(0, np.int64)
         boxes = np.concatenate(self._boxes).astype(np.float64) if self._boxes else np.zeros((0, 4))
+        if not config.offline_stitch:
+            n = len(np.unique(ids))
+            self._matched = np.unique(frames * _KEY + ids)
+            return StitchResult(final_id={}, merges=[], tracks_before=n, tracks_after=n)
         result = stitch(
             frames,
             ids,
@@ -104,17 +122,32 @@ class HeldTracks:
         return result
 
     def replay(self, result: StitchResult) -> Iterator[HeldFrame]:
-        """Every spooled frame again, in order, with the final ids."""
+        """Every spooled frame again, in order, with the final ids and the boxes backfilled into it."""
         if self._fh is not None:
             self._fh.close()
             self._fh = None
         final = result.final_id
+        reach = np.frombuffer(self._reach, np.int64) if len(self._reach) else np.zeros(0, np.int64)
+        # after[p]: the earliest frame any frame read after the p-th backfills into (no later: +inf)
+        after = np.append(np.minimum.accumulate(reach[::-1])[::-1][1:], np.iinfo(np.int64).max)
+        window: deque[HeldFrame] = deque()  # read back, waiting for boxes backfilled into them
+        placed: dict[int, list[BackfilledBox]] = {}  # by tracker frame index, for the frames waiting
         with self.spool.open("rb") as fh:
-            for _ in range(self._tracker_frames):
+            for p in range(self._tracker_frames):
                 held: HeldFrame = pickle.load(fh)  # our own spool, written above
                 tracks, order = self._final(held.tracks, final)
                 sizes = None if held.sizes is None else held.sizes[order]
-                yield replace(held, tracks=tracks, sizes=sizes)
+                left = []  # a box whose frame is not held stays with the frame that reported it
+                for b in tracks.backfill:
+                    if b.frame_index in placed:
+                        placed[b.frame_index].append(b)
+                    else:
+                        left.append(b)
+                window.append(replace(held, tracks=replace(tracks, backfill=left), sizes=sizes))
+                placed[tracks.frame_index] = []
+                while window and window[0].tracks.frame_index < after[p]:
+                    done = window.popleft()
+                    yield _with_backfilled(done, placed.pop(done.tracks.frame_index))
 
     def _final(self, t: Tracks, final: dict[int, int]) -> tuple[Tracks, NDArray[np.intp]]:
         """The frame's tracks with final ids, and which of the reported ones they are, in their order."""
@@ -151,3 +184,33 @@ class HeldTracks:
             self._fh.close()
             self._fh = None
         self.spool.unlink(missing_ok=True)
+
+
+def _with_backfilled(held: HeldFrame, boxes: list[BackfilledBox]) -> HeldFrame:
+    """The frame with the boxes backfilled into it among its tracks (matched, by id; no depth)."""
+    t = held.tracks
+    have = {int(i) for i in t.ids}
+    extra = []
+    for b in boxes:
+        if b.track_id not in have:  # one box per track and frame
+            have.add(b.track_id)
+            extra.append(b)
+    if not extra:
+        return held
+    n = len(extra)
+    ids = np.concatenate([t.ids.astype(np.int64), np.array([b.track_id for b in extra], np.int64)])
+    order = np.argsort(ids, kind="stable")
+    boxes_ = np.concatenate([t.boxes, np.array([b.box for b in extra], np.float64).reshape(n, 4)])
+    scores = np.concatenate([t.scores, np.array([b.score for b in extra], np.float64)])
+    tracks = replace(
+        t,
+        ids=ids[order],
+        boxes=boxes_[order],
+        scores=scores[order],
+        coasting=np.concatenate([t.coasting, np.zeros(n, bool)])[order],
+        det_index=np.concatenate([t.det_index, np.full(n, -1, np.int64)])[order],
+    )
+    sizes = held.sizes
+    if sizes is not None:
+        sizes = np.concatenate([sizes, np.full((n, 3), np.nan, np.float32)])[order]
+    return replace(held, tracks=tracks, sizes=sizes)

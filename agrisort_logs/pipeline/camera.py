@@ -55,6 +55,7 @@ class Camera:
             detections_source=source.description,
             annotations_topic=self.topics.annotations,
             tracks_topic=self.topics.tracks,
+            track_count_topic=self.topics.track_count,
         )
         self.earlier: dict[int, tuple[int, int]] = {}  # tracker frame index -> (frame index, stamp)
         self.row = RowFrame()  # every tracked frame's transform to the row frame

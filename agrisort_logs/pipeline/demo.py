@@ -10,6 +10,7 @@ runs ``process`` on it and scores the tracks against the ground truth.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -32,7 +33,7 @@ from agrisort_logs.pipeline.demosensors import (
 )
 from agrisort_logs.pipeline.process import ProcessOptions, RowOptions
 
-__all__ = ["DemoSpec", "render_demo", "run_demo"]
+__all__ = ["DemoRun", "DemoSpec", "demo_run", "render_demo", "run_demo", "yield_with_truth"]
 
 
 @dataclass(frozen=True)
@@ -197,7 +198,55 @@ def render_demo(out: Path, spec: DemoSpec | None = None) -> Path:
     return seq
 
 
+@dataclass(frozen=True)
+class DemoRun:
+    """What :func:`demo_run` made and found.
+
+    Attributes:
+        recording: The demo's field recording (ROS 2 MCAP).
+        row_map: The row map (GeoJSON) written beside it.
+        frames: Frames processed.
+        tracks: Track IDs given out.
+        frames_per_s: Frames per second end to end.
+        outputs: The processed outputs, by name (``tracks``, ``yield``, ``summary`` ...).
+        results: The tracks as MOT results, as scored.
+        yield_rows: The yield table per row with the truth beside it (see :func:`yield_with_truth`).
+        scores: The tracks scored against the row's ground truth.
+    """
+
+    recording: Path
+    row_map: Path
+    frames: int
+    tracks: int
+    frames_per_s: float
+    outputs: dict[str, str]
+    results: Path
+    yield_rows: list[dict[str, object]]
+    scores: EvalReport
+
+    def as_dict(self) -> dict[str, object]:
+        """The run as plain JSON-ready values (paths as strings)."""
+        return {
+            "recording": str(self.recording),
+            "row_map": str(self.row_map),
+            "processed": {"frames": self.frames, "tracks": self.tracks, "frames_per_s": self.frames_per_s},
+            "outputs": dict(self.outputs),
+            "results": str(self.results),
+            "yield": self.yield_rows,
+            "scores": json.loads(self.scores.to_json()),
+        }
+
+
 def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
+    """Run the demo (:func:`demo_run`) and return its scores.
+
+    Raises:
+        AgrisortLogsError: A step cannot be done (``ConversionError`` included).
+    """
+    return demo_run(out, options, report).scores
+
+
+def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     """Render the demo row, record it as a vineyard robot would, process the recording and score it.
 
     The recording (ROS 2 MCAP) holds the camera's JPEGs and detections, an aligned 16UC1 depth topic with
@@ -207,10 +256,11 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
     Args:
         out: Output folder (``sequences/``, ``recordings/``, ``processed/`` and ``results/`` under it).
         options: How to process the recording (its row options are set to the demo's sensors).
-        report: Where the steps are described (the command line's standard output).
+        report: Where the steps and the yield table are described (the command line's standard output;
+            its standard error under ``--json``).
 
     Returns:
-        The scores of the tracks against the row's ground truth.
+        What was made, the yield table with the truth, and the scores of the tracks against the truth.
 
     Raises:
         AgrisortLogsError: A step cannot be done (``ConversionError`` included).
@@ -257,31 +307,67 @@ def run_demo(out: Path, options: ProcessOptions, report: TextIO) -> EvalReport:
         print(f"  {name}: {path}", file=report)
     results = out / "results"
     tracks_to_mot(Path(summary.outputs["tracks"]), results / f"{seq.name}.txt")
-    _print_yield(Path(summary.outputs["yield"]), seq, sensors, report)
-    return evaluate(seq, results)
+    rows = yield_with_truth(Path(summary.outputs["yield"]), seq, sensors)
+    _print_yield(rows, report)
+    return DemoRun(
+        recording=recording.path,
+        row_map=row_map,
+        frames=cam.frames_decoded,
+        tracks=cam.tracks,
+        frames_per_s=float(summary.timings_s["frames_per_s"]),
+        outputs={name: str(path) for name, path in summary.outputs.items()},
+        results=results / f"{seq.name}.txt",
+        yield_rows=rows,
+        scores=evaluate(seq, results),
+    )
 
 
-def _print_yield(path: Path, seq: Path, sensors: DemoSensors, report: TextIO) -> None:
-    """The yield table as processed, with the true count and sizes of the bunches the camera saw."""
+def yield_with_truth(path: Path, seq: Path, sensors: DemoSensors) -> list[dict[str, object]]:
+    """The yield table as processed, with the true count and sizes of the bunches the camera saw.
+
+    Returns:
+        One dict per row: ``row_id`` (None: unassigned), ``bunches``, ``true_bunches``, ``bunches_per_m``,
+        ``median_width_cm``, ``true_median_width_cm``, ``median_height_cm``, ``true_median_height_cm``.
+    """
     import pyarrow.parquet as pq
 
     gt = np.loadtxt(seq / "gt" / "gt.txt", delimiter=",", ndmin=2)
     seen = np.unique(gt[:, 1]).astype(int)
     sizes = sensors.bunch_sizes(seq)[seen - 1]
+    true_w, true_h = float(np.median(sizes[:, 0])), float(np.median(sizes[:, 1]))
+    return [
+        {
+            "row_id": r["row_id"],
+            "bunches": r["bunches"],
+            "true_bunches": len(seen) if r["row_id"] == ROW_ID else 0,
+            "bunches_per_m": r["bunches_per_m"],
+            "median_width_cm": r["median_width_cm"],
+            "true_median_width_cm": true_w,
+            "median_height_cm": r["median_height_cm"],
+            "true_median_height_cm": true_h,
+        }
+        for r in pq.read_table(path).to_pylist()
+    ]
+
+
+def _cell(value: object, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def _print_yield(rows: list[dict[str, object]], report: TextIO) -> None:
+    """The yield table with the truth beside it, as markdown."""
     print(
         "\nyield per row (processed; truth: the bunches the camera saw)\n\n"
         "| row | bunches | true bunches | bunches/m | median width cm (true) | median height cm (true) |\n"
         "|---|---|---|---|---|---|",
         file=report,
     )
-    for r in pq.read_table(path).to_pylist():
-        true = len(seen) if r["row_id"] == ROW_ID else 0
-        per_m = "-" if r["bunches_per_m"] is None else f"{r['bunches_per_m']:.2f}"
-        w = "-" if r["median_width_cm"] is None else f"{r['median_width_cm']:.1f}"
-        h = "-" if r["median_height_cm"] is None else f"{r['median_height_cm']:.1f}"
+    for r in rows:
         print(
-            f"| {r['row_id'] or 'unassigned'} | {r['bunches']} | {true} | {per_m} | "
-            f"{w} ({np.median(sizes[:, 0]):.1f}) | {h} ({np.median(sizes[:, 1]):.1f}) |",
+            f"| {r['row_id'] or 'unassigned'} | {r['bunches']} | {r['true_bunches']} | "
+            f"{_cell(r['bunches_per_m'], '.2f')} | "
+            f"{_cell(r['median_width_cm'], '.1f')} ({_cell(r['true_median_width_cm'], '.1f')}) | "
+            f"{_cell(r['median_height_cm'], '.1f')} ({_cell(r['true_median_height_cm'], '.1f')}) |",
             file=report,
         )
     print(file=report)

@@ -110,7 +110,7 @@ class _Run:
         try:
             save = opts.model is not None and opts.model.save_detections
             self.outputs.start([c.topics for c in self.cams.all], detections=save)
-            if opts.config.offline_stitch:
+            if opts.config.offline_stitch or opts.config.backfill:  # held: stitched, backfills placed
                 for i, cam in enumerate(self.cams.all):
                     cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool", cam.row)
             self._loop()

@@ -1,6 +1,10 @@
-"""The writers: annotated recordings (MCAP, ROS 1 bag, ROS 2 bag), Parquet tables and ``summary.json``."""
+"""The writers: annotated recordings (MCAP, ROS 1 bag, ROS 2 bag), Parquet tables, summary and layout.
+
+``summary.json`` says what a run did; ``foxglove-layout.json`` shows the annotated recording in Foxglove.
+"""
 
 from agrisort_logs.write.annotated import AnnotatedWriter, BagWriter, McapWriter, RecordingWriter
+from agrisort_logs.write.foxglove import foxglove_layout
 from agrisort_logs.write.outputs import CameraTopics, RunOutputs
 from agrisort_logs.write.rosbag2 import Rosbag2Writer
 from agrisort_logs.write.summary import CameraSummary, ProcessSummary, write_summary
@@ -27,5 +31,6 @@ __all__ = [
     "RunOutputs",
     "TableWriter",
     "TrackTables",
+    "foxglove_layout",
     "write_summary",
 ]

@@ -1,8 +1,9 @@
 """The outputs of one ``process`` run: the annotated recording, the Parquet tables and the summary, as a set.
 
-Every input message is copied as it is read; each tracked frame adds an ImageAnnotations and a
-Detection2DArray message on the camera's ``<image topic>/agrisort/...`` topics, logged at the image's log
-time, and rows of the tables. The files are written into a hidden staging folder beside the recording's
+Every input message is copied as it is read; each tracked frame adds an ImageAnnotations, a
+Detection2DArray and a UInt32 (its number of tracks) message on the camera's ``<image topic>/agrisort/...``
+topics, logged at the image's log time, and rows of the tables; ``foxglove-layout.json`` shows those topics
+in Foxglove. The files are written into a hidden staging folder beside the recording's
 output folder (``OUT/.<name>.<pid>.<random>.tmp``), which :meth:`RunOutputs.install` renames to
 ``OUT/<name>`` once every file is complete: the folder appears whole, or not at all. A run killed
 before that leaves only its staging folder, which the next run into the same ``OUT`` removes.
@@ -22,8 +23,16 @@ from rosbags.typesys.store import Typestore
 from agrisort_logs.detect.base import Detections
 from agrisort_logs.errors import OutputError
 from agrisort_logs.recording import Recording, recording_stem
-from agrisort_logs.rosmsgs import ANNOTATIONS_TYPE, DETECTIONS_TYPE, encode_annotations, encode_detections
+from agrisort_logs.rosmsgs import (
+    ANNOTATIONS_TYPE,
+    DETECTIONS_TYPE,
+    TRACK_COUNT_TYPE,
+    encode_annotations,
+    encode_detections,
+    encode_track_count,
+)
 from agrisort_logs.write.annotated import AnnotatedWriter, BagWriter, McapWriter
+from agrisort_logs.write.foxglove import LAYOUT_FILE, write_foxglove_layout
 from agrisort_logs.write.tables import TrackTables
 from tracker import Tracks
 
@@ -38,6 +47,7 @@ OUTPUT_FILES = frozenset(
         "motion.parquet",
         "bunches.parquet",
         "yield.parquet",
+        LAYOUT_FILE,
         "summary.json",
     }
 )
@@ -80,7 +90,7 @@ def remove_stale(final: Path) -> list[Path]:
 
 
 class CameraTopics:
-    """The two output topics of one camera and their writer ids.
+    """The output topics of one camera and their writer ids.
 
     Args:
         image_topic: The camera's image topic.
@@ -92,8 +102,10 @@ class CameraTopics:
         self.annotations = f"{base}/agrisort/annotations"
         self.tracks = f"{base}/agrisort/tracks"
         self.detections = f"{base}/agrisort/detections"
+        self.track_count = f"{base}/agrisort/track_count"
         self.annotations_id = -1
         self.tracks_id = -1
+        self.track_count_id = -1
         self.detections_id = -1  # written only with ``process --model --save-detections``
 
 
@@ -111,7 +123,7 @@ def _annotated_writer(rec: Recording, out_dir: Path) -> AnnotatedWriter:
 
 
 class RunOutputs:
-    """The annotated copy of a recording plus ``tracks``, ``detections``, ``motion.parquet`` and the summary.
+    """The annotated copy of a recording, its Parquet tables, the summary and ``foxglove-layout.json``.
 
     Args:
         rec: The open recording.
@@ -128,6 +140,7 @@ class RunOutputs:
         self.out_dir = out_dir
         self.store = store
         self.saves_detections = False
+        self.cameras: list[CameraTopics] = []
         _check_replaceable(out_dir)
         try:
             out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -159,6 +172,7 @@ class RunOutputs:
         out["bunches"] = str(self.out_dir / "bunches.parquet")
         out["yield"] = str(self.out_dir / "yield.parquet")
         out["summary"] = str(self.out_dir / "summary.json")
+        out["foxglove_layout"] = str(self.out_dir / LAYOUT_FILE)
         return out
 
     @property
@@ -175,9 +189,11 @@ class RunOutputs:
         for info in self.rec.topics.values():
             w.add_input_topic(info, self.store)
         self.saves_detections = detections
+        self.cameras = list(cameras)
         for cam in cameras:
             cam.annotations_id = w.add_output_topic(cam.annotations, ANNOTATIONS_TYPE, self.store)
             cam.tracks_id = w.add_output_topic(cam.tracks, DETECTIONS_TYPE, self.store)
+            cam.track_count_id = w.add_output_topic(cam.track_count, TRACK_COUNT_TYPE, self.store)
             if detections:
                 cam.detections_id = w.add_output_topic(cam.detections, DETECTIONS_TYPE, self.store)
         for name, data in self.rec.metadata():
@@ -193,7 +209,7 @@ class RunOutputs:
         frame_id: str,
         tracks: Tracks,
     ) -> None:
-        """Write one frame's tracks as an ImageAnnotations and a Detection2DArray message."""
+        """Write one frame's tracks as ImageAnnotations, Detection2DArray and UInt32 (how many) messages."""
         version = self.rec.ros_version
         ids = tracks.ids
         self.writer.write(
@@ -216,6 +232,7 @@ class RunOutputs:
                 ids=[str(int(i)) for i in ids],
             ),
         )
+        self.writer.write(cam.track_count_id, log_time, encode_track_count(self.store, version, len(tracks)))
 
     def add_detections(
         self, cam: CameraTopics, log_time: int, stamp_ns: int, frame_id: str, detections: Detections
@@ -236,13 +253,15 @@ class RunOutputs:
         )
 
     def commit(self) -> None:
-        """Finish every file in the staging folder.
+        """Finish every file in the staging folder, and write the Foxglove layout of the run's cameras.
 
         Raises:
             OutputError: A file cannot be finished.
         """
         self.writer.commit()
         self.tables.commit()
+        if self.cameras:
+            write_foxglove_layout(self.staging / LAYOUT_FILE, self.cameras)
 
     def install(self) -> None:
         """Rename the staging folder to ``out_dir``, replacing an earlier run's outputs there.

@@ -37,6 +37,7 @@ class CameraSummary:
     pairing: dict[str, Any] = field(default_factory=dict)
     tracks_before_stitching: int = 0
     merges: list[dict[str, Any]] = field(default_factory=list)
+    track_count_topic: str = ""
 
 
 @dataclass

@@ -56,7 +56,7 @@ def test_a_full_disk_is_one_line_and_leaves_no_outputs(small: Path, tmp_path: Pa
     for limit in (4096, sizes[-1] - 1):  # full early (the first chunk), full at the end (the biggest file)
         out = tmp_path / f"full-{limit}"
         res = _cli("process", small, "--out", out, "--no-progress", limit=limit)
-        assert res.returncode == 2, res.stderr
+        assert res.returncode == 1, res.stderr  # the recording failed (and process went on: none was left)
         line = _one_error_line(res.stderr)
         assert "cannot write" in line and str(out) in line
         assert not (out / "rec").exists() and _leftovers(out) == []
@@ -68,7 +68,7 @@ def test_a_failed_rerun_keeps_the_earlier_outputs(small: Path, tmp_path: Path) -
     assert _cli("process", small, "--out", out, "--no-progress").returncode == 0
     earlier = file_state(out / "rec")
     res = _cli("process", small, "--out", out, "--no-progress", limit=4096)
-    assert res.returncode == 2
+    assert res.returncode == 1
     assert file_state(out / "rec") == earlier and _leftovers(out) == []
 
 
@@ -77,7 +77,7 @@ def test_a_folder_with_other_files_is_not_replaced(small: Path, tmp_path: Path) 
     (out / "rec").mkdir(parents=True)
     (out / "rec" / "notes.txt").write_text("mine\n")
     res = _cli("process", small, "--out", out, "--no-progress")
-    assert res.returncode == 2 and "notes.txt" in _one_error_line(res.stderr)
+    assert res.returncode == 1 and "notes.txt" in _one_error_line(res.stderr)
     assert sorted(p.name for p in (out / "rec").iterdir()) == ["notes.txt"] and _leftovers(out) == []
 
 

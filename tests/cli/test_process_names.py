@@ -59,8 +59,9 @@ def test_a_bag_folder_given_as_dot(seq: Path, tmp_path: Path, monkeypatch: pytes
     assert main(["process", ".", "--out", str(out), "--no-progress"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["field_bag"]
     assert set(pq.read_table(out / "field_bag" / "tracks.parquet")["recording"].to_pylist()) == {"field_bag"}
-    # --out . would put the outputs into the bag folder itself: refused, and the bag is left as it was
-    assert main(["process", ".", "--out", ".", "--no-progress"]) == 2
+    # --out . would put the outputs into the bag folder itself: refused (the recording failed: exit code 1),
+    # and the bag is left as it was
+    assert main(["process", ".", "--out", ".", "--no-progress"]) == 1
     assert file_state(bag) == before and len(os.listdir(bag)) == len(before)
 
 

@@ -68,18 +68,17 @@ def test_tracks_parquet_to_mot_scores_as_the_demo(demo: tuple[Path, EvalReport],
 
 
 def test_annotated_mcap_to_mot(demo: tuple[Path, EvalReport], paper: Path, tmp_path: Path) -> None:
-    """The tracks topic holds each frame's tracks; the parquet also boxes backfilled into earlier frames."""
+    """The tracks topic holds each frame's tracks, those backfilled into it included: the parquet's rows."""
     out, _ = demo
     gt = out / "sequences" / "DemoRow"
-    for folder, backfilled in ((out / "processed" / "demo_row", True), (paper, False)):
+    for folder in (out / "processed" / "demo_row", paper):
         (tmp_path / "table").mkdir(exist_ok=True)
         (tmp_path / "topic").mkdir(exist_ok=True)
         convert(folder / "tracks.parquet", tmp_path / "table" / "DemoRow.txt")
         n = annotated_to_mot(folder / "annotated.mcap", tmp_path / "topic" / "DemoRow.txt")
         table, topic = _rows(tmp_path / "table" / "DemoRow.txt"), _rows(tmp_path / "topic" / "DemoRow.txt")
-        assert n == len(topic) > 0 and set(topic) <= set(table)
+        assert n == len(topic) > 0 and set(topic) == set(table)
         assert max(float(np.abs(table[k] - topic[k]).max()) for k in topic) <= 0.011  # both rounded to 0.01
-        assert (len(table) > len(topic)) == backfilled
         kept = [
             f"{f},{i},{','.join(f'{v:.2f}' for v in table[f, i][:4])},{table[f, i][4]:.4f},-1,-1,-1\n"
             for f, i in sorted(topic)

@@ -36,6 +36,8 @@ IMAGE_TOPIC = "/camera/color/image_raw/compressed"
 DETECTIONS_TOPIC = "/camera/detections"
 ANNOTATIONS_TOPIC = f"{IMAGE_TOPIC}/agrisort/annotations"
 TRACKS_TOPIC = f"{IMAGE_TOPIC}/agrisort/tracks"
+COUNT_TOPIC = f"{IMAGE_TOPIC}/agrisort/track_count"
+COUNT_TYPE = "std_msgs/msg/UInt32"
 FRAMES = 12
 LINE_LOOP = 2  # foxglove_msgs/PointsAnnotation.LINE_LOOP
 LABEL = re.compile(r"#(\d+)(?: \(coasting\))?")  # a track's id label
@@ -180,7 +182,7 @@ def test_typescript_reference_reader_reads_annotated_mcap(annotated: Annotated) 
     assert ts["schemas"] == py["schemas"]
     assert ts["channels"] == py["channels"]
     by_name = {s["name"]: s for s in ts["schemas"]}
-    for name in (ANNOTATIONS_TYPE, TRACKS_TYPE, "sensor_msgs/msg/CompressedImage"):
+    for name in (ANNOTATIONS_TYPE, TRACKS_TYPE, COUNT_TYPE, "sensor_msgs/msg/CompressedImage"):
         assert by_name[name]["encoding"] == "ros2msg", name
         assert by_name[name]["bytes"] > 0, f"{name} has an empty definition"
     assert {c["messageEncoding"] for c in ts["channels"]} == {"cdr"}
@@ -190,15 +192,17 @@ def test_typescript_reference_reader_reads_annotated_mcap(annotated: Annotated) 
         DETECTIONS_TOPIC: TRACKS_TYPE,
         ANNOTATIONS_TOPIC: ANNOTATIONS_TYPE,
         TRACKS_TOPIC: TRACKS_TYPE,
+        COUNT_TOPIC: COUNT_TYPE,
     }
 
-    # the messages: the same per topic through both readers, one annotation and one tracks message per frame
+    # the messages: the same per topic through both readers, one of each output message per frame
     assert ts["counts"] == py["counts"]
     assert ts["counts"] == {
         IMAGE_TOPIC: FRAMES,
         DETECTIONS_TOPIC: FRAMES,
         ANNOTATIONS_TOPIC: FRAMES,
         TRACKS_TOPIC: FRAMES,
+        COUNT_TOPIC: FRAMES,
     }
     assert ts["messageCount"] == sum(py["counts"].values()) == annotated.summary.messages_written
     assert ts["statisticsMessageCount"] == str(ts["messageCount"])
@@ -259,6 +263,7 @@ def test_rosbags_reads_and_deserialises_every_message(annotated: Annotated) -> N
     image_stamps: dict[int, int] = {}  # log time -> header stamp
     annotations: dict[int, Any] = {}
     tracks: dict[int, Any] = {}
+    track_counts: dict[int, int] = {}
     with Rosbag2Reader(annotated.path) as reader:
         conns = {c.topic: c for c in reader.connections}
         assert set(conns) == set(py["counts"])
@@ -268,6 +273,7 @@ def test_rosbags_reads_and_deserialises_every_message(annotated: Annotated) -> N
             store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
         assert conns[ANNOTATIONS_TOPIC].msgtype == ANNOTATIONS_TYPE
         assert conns[TRACKS_TOPIC].msgtype == TRACKS_TYPE
+        assert conns[COUNT_TOPIC].msgtype == COUNT_TYPE
         for conn, log_time, raw in reader.messages():
             msg = store.deserialize_cdr(raw, conn.msgtype)  # every message, ours and the copied ones
             counts[conn.topic] += 1
@@ -277,10 +283,12 @@ def test_rosbags_reads_and_deserialises_every_message(annotated: Annotated) -> N
                 annotations[log_time] = msg
             elif conn.topic == TRACKS_TOPIC:
                 tracks[log_time] = msg
+            elif conn.topic == COUNT_TOPIC:
+                track_counts[log_time] = msg.data
     assert dict(counts) == py["counts"]
 
-    # one annotation and one tracks message per image, logged at its log time, stamped with its stamp
-    assert set(annotations) == set(tracks) == set(image_stamps)
+    # one annotation, tracks and count message per image, logged at its log time, stamped with its stamp
+    assert set(annotations) == set(tracks) == set(track_counts) == set(image_stamps)
     published: set[tuple[int, str]] = set()
     for log_time, ann in annotations.items():
         stamp = image_stamps[log_time]
@@ -294,6 +302,7 @@ def test_rosbags_reads_and_deserialises_every_message(annotated: Annotated) -> N
             assert match, f"label {label.text!r}"
             ids.append(match.group(1))
             assert _stamp(label.timestamp) == stamp
+        assert track_counts[log_time] == len(ids)
         trk = tracks[log_time]
         assert _stamp(trk.header.stamp) == stamp
         assert sorted(d.id for d in trk.detections) == sorted(ids)
@@ -302,14 +311,11 @@ def test_rosbags_reads_and_deserialises_every_message(annotated: Annotated) -> N
             assert det.bbox.size_x > 0 and det.bbox.size_y > 0
         published.update((stamp, d.id) for d in trk.detections)
     assert published, "no tracks at all: the check would be vacuous"
-    # every published track is a row of tracks.parquet; the table has more rows only where a track's
-    # tentative frames were backfilled once it was confirmed (messages already written cannot be)
-    table = {
-        (r["stamp_ns"], str(r["track_id"])): r["state"]
-        for r in pq.read_table(annotated.path.parent / "tracks.parquet").to_pylist()
-    }
-    assert published <= set(table)
-    assert {table[k] for k in set(table) - published} <= {"matched"}
+    # the published tracks are the rows of tracks.parquet, the boxes backfilled into earlier frames
+    # once their track was confirmed included
+    rows = pq.read_table(annotated.path.parent / "tracks.parquet").to_pylist()
+    table = {(r["stamp_ns"], str(r["track_id"])) for r in rows}
+    assert published == table
 
 
 def test_rosbags_anyreader_reads_annotated_mcap(annotated: Annotated) -> None:

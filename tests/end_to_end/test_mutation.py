@@ -43,7 +43,7 @@ from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
-from recordings import OUTPUT_TABLES
+from recordings import OUTPUT_FILES
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.pipeline.demo import DemoSpec, render_demo
@@ -571,7 +571,7 @@ def test_process_mutated_recording_succeeds_or_leaves_nothing(
         STATS["process_ok"] += 1
         STATS["process_truncated"] += int(summary.truncated)
         rec_out = out / path.stem
-        assert _files_under(rec_out) == sorted(["annotated.mcap", *OUTPUT_TABLES, "summary.json"])
+        assert _files_under(rec_out) == sorted(["annotated.mcap", *OUTPUT_FILES])
         assert json.loads((rec_out / "summary.json").read_text())["truncated"] == summary.truncated
         total = sum(1 for _ in _iter_messages(process_source))
         if summary.messages_read != total and not summary.truncated:

@@ -75,6 +75,7 @@ def test_demo_command_processes_its_own_field_recording(
         "bunches.parquet",
         "yield.parquet",
         "motion.parquet",
+        "foxglove-layout.json",
         "summary.json",
     }
     run = json.loads((processed / "summary.json").read_text())

@@ -25,7 +25,7 @@ from recordings import (
     FRAMES,
     LEFT,
     ODD,
-    OUTPUT_TABLES,
+    OUTPUT_FILES,
     RIGHT,
     RIGHT_OFFSET_NS,
     SPEC,
@@ -179,13 +179,15 @@ def check_run(
     """Everything a good run of a one-camera recording must show."""
     annotated = "annotated.bag" if ros1 else "annotated.mcap"
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(
-        [annotated, *OUTPUT_TABLES, "summary.json"]
+        [annotated, *OUTPUT_FILES]
     )  # and no temporary file left beside them
     cam = summary.cameras[0]
     ann_topic, trk_topic = f"{image_topic}/agrisort/annotations", f"{image_topic}/agrisort/tracks"
-    assert (cam.annotations_topic, cam.tracks_topic) == (ann_topic, trk_topic)
+    count_topic = f"{image_topic}/agrisort/track_count"
+    topics = (cam.annotations_topic, cam.tracks_topic, cam.track_count_topic)
+    assert topics == (ann_topic, trk_topic, count_topic)
 
-    # every input message, byte for byte, plus exactly one annotation and one tracks message per frame
+    # every input message, byte for byte, plus exactly one annotation, tracks and count message per frame
     inp = multiset(messages_of(rec_path))
     outp = multiset(messages_of(out_dir / annotated))
     assert not inp - outp
@@ -193,6 +195,7 @@ def check_run(
     assert Counter(t for t, _, _ in added.elements()) == {
         ann_topic: cam.frames_decoded,
         trk_topic: cam.frames_decoded,
+        count_topic: cam.frames_decoded,
     }
     img_times = image_log_times(rec_path, image_topic)
     assert {t for tp, t, _ in added.elements()} <= set(img_times)  # logged at image log times only
@@ -205,20 +208,21 @@ def check_run(
     for fi, tid in zip(d["frame_index"], d["track_id"], strict=True):
         per_frame_ids.setdefault(fi, set()).add(tid)
     stamps = {fi: st for fi, st in zip(d["frame_index"], d["stamp_ns"], strict=True)}
-    new = deserialised(out_dir / annotated, {ann_topic, trk_topic})
+    new = deserialised(out_dir / annotated, {ann_topic, trk_topic, count_topic})
     anns = [(t, m) for tp, t, m in new if tp == ann_topic]
     trks = [(t, m) for tp, t, m in new if tp == trk_topic]
-    assert len(anns) == len(trks) == cam.frames_decoded
-    for (t_a, ann), (t_t, trk) in zip(anns, trks, strict=True):
-        assert t_a == t_t  # logged at the image's log time
+    counts = [(t, m) for tp, t, m in new if tp == count_topic]
+    assert len(anns) == len(trks) == len(counts) == cam.frames_decoded
+    for (t_a, ann), (t_t, trk), (t_c, count) in zip(anns, trks, counts, strict=True):
+        assert t_a == t_t == t_c  # logged at the image's log time
         stamp = stamp_ns(trk.header.stamp)
-        assert len(ann.points) == len(ann.texts) == len(trk.detections)
+        assert len(ann.points) == len(ann.texts) == len(trk.detections) == count.data
         assert all(stamp_ns(p.timestamp) == stamp for p in ann.points)
         if not ros1:
             ids = {int(det.id) for det in trk.detections}
             fi = next((f for f, s in stamps.items() if s == stamp), None)
-            if ids:
-                assert fi is not None and ids <= per_frame_ids[fi]
+            if ids:  # every box of the frame, those backfilled into it included
+                assert fi is not None and ids == per_frame_ids[fi]
     if cam.frames_decoded == len(img_times):  # nothing skipped: one per image, at its log time
         assert [t for t, _ in anns] == img_times
 
@@ -553,9 +557,7 @@ def test_truncated_recording_is_processed_up_to_the_cut(
     cam = summary.cameras[0]
     assert images_before_cut <= cam.frames_read < FRAMES
     assert cam.frames_decoded == cam.frames_read
-    assert sorted(p.name for p in out_dir.iterdir()) == sorted(
-        ["annotated.mcap", *OUTPUT_TABLES, "summary.json"]
-    )
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(["annotated.mcap", *OUTPUT_FILES])
     out_msgs = messages_of(out_dir / "annotated.mcap")
     assert sum(1 for tp, _, _ in out_msgs if tp == info.image_topic) == cam.frames_read
     assert sum(1 for tp, _, _ in out_msgs if tp.endswith("/agrisort/tracks")) == cam.frames_read
@@ -645,6 +647,7 @@ def test_depth_and_unknown_topics_are_left_alone(with_depth: Path, tmp_path: Pat
     assert {tp for tp, _, _ in out if "agrisort" in tp} == {
         f"{COLOUR}/agrisort/annotations",
         f"{COLOUR}/agrisort/tracks",
+        f"{COLOUR}/agrisort/track_count",
     }
 
 

@@ -18,7 +18,7 @@ from recordings import (
     FRAMES,
     LEFT,
     ODD,
-    OUTPUT_TABLES,
+    OUTPUT_FILES,
     RIGHT,
     SPEC,
     chunk_layout,
@@ -190,27 +190,33 @@ def _bad_invocations(rec: Path, two: Path, tmp: Path) -> dict[str, tuple[list[st
     }
 
 
-BAD = [
-    "missing-topic",
+# 2: the flags or the inputs are wrong, seen before any recording is processed
+USAGE = [
     "missing-file",
-    "not-a-recording",
     "missing-detections-file",
-    "missing-detections-topic",
     "bad-pair",
     "same-camera-twice",
+    "min-score-out-of-range",
+]
+# 1: the recording failed (process goes on to the next one; here there is none)
+FAILED = [
+    "missing-topic",
+    "not-a-recording",
+    "missing-detections-topic",
     "bare-topic-with-two-cameras",
     "several-cameras-unpicked",
-    "min-score-out-of-range",
 ]
 
 
-@pytest.mark.parametrize("name", BAD, ids=BAD)
-def test_process_bad_input_is_exit_2_and_one_line(
-    rec: Path, two: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+@pytest.mark.parametrize(
+    ("name", "code"), [(n, 2) for n in USAGE] + [(n, 1) for n in FAILED], ids=USAGE + FAILED
+)
+def test_process_bad_input_is_one_line(
+    rec: Path, two: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, code: int
 ) -> None:
     (tmp_path / "notes.txt").write_text("not a recording\n")
     argv, parts = _bad_invocations(rec, two, tmp_path)[name]
-    assert main(["process", *argv]) == 2
+    assert main(["process", *argv]) == code
     err = capsys.readouterr().err
     line = one_error_line(err)
     assert "\n" not in err.strip()  # nothing else: no traceback, no warning
@@ -250,13 +256,13 @@ def test_one_broken_recording_does_not_stop_the_others(
 ) -> None:
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(rec.read_bytes()[:12])  # inside the header
-    assert main(["process", str(broken), str(rec), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert main(["process", str(broken), str(rec), "--out", str(tmp_path / "o"), "--no-progress"]) == 1
     captured = capsys.readouterr()
     assert str(broken) in one_error_line(captured.err)
     (row,) = table_rows(captured.out)
     assert row[0] == "rec.mcap" and row[3] == str(FRAMES)
     assert sorted(p.name for p in (tmp_path / "o" / "rec").iterdir()) == sorted(
-        ["annotated.mcap", *OUTPUT_TABLES, "summary.json"]
+        ["annotated.mcap", *OUTPUT_FILES]
     )
     assert not (tmp_path / "o" / "broken").exists()
 

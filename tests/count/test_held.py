@@ -1,0 +1,111 @@
+"""HeldTracks' replay: every frame again in order, with the boxes backfilled into it later among its tracks,
+from a real spool file, holding only the few frames that still wait for a backfilled box."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import GeneratorType
+
+import numpy as np
+import pytest
+
+from agrisort_logs.count import HeldFrame, HeldTracks
+from tracker import BackfilledBox, RowFrame, TrackerConfig, Tracks
+from tracker.cmc_base import CameraMotion
+
+
+def _tracks(k: int, ids: list[int], coasting: list[bool], backfill: list[BackfilledBox]) -> Tracks:
+    n = len(ids)
+    boxes = np.array([[10.0 * i + k, 20.0, 10.0 * i + k + 30.0, 60.0] for i in ids]).reshape(n, 4)
+    return Tracks(
+        frame_index=k,
+        ids=np.array(ids, np.int64),
+        boxes=boxes,
+        scores=np.full(n, 0.9),
+        coasting=np.array(coasting, bool),
+        det_index=np.where(coasting, -1, np.arange(n)).astype(np.int64),
+        motion=CameraMotion(np.eye(3), True),
+        motion_source="estimate",
+        backfill=backfill,
+    )
+
+
+def _box(k: int, tid: int) -> BackfilledBox:
+    return BackfilledBox(k, tid, np.array([100.0 + k, 5.0, 130.0 + k, 45.0]), 0.5 + k / 100)
+
+
+def _held(tmp_path: Path, frames: dict[int, Tracks]) -> HeldTracks:
+    """Frames k = 0.. spooled as a run does: image frame index 10 + k (a skipped frame before them)."""
+    row = RowFrame()
+    held = HeldTracks(tmp_path / ".tracks-0.spool", row)
+    for k in sorted(frames):
+        row.add(np.eye(3), (640, 360))
+        t = frames[k]
+        sizes = np.full((len(t), 3), 1.5, np.float32)
+        earlier = {b.frame_index: (10 + b.frame_index, 1000 * b.frame_index) for b in t.backfill}
+        held.add(HeldFrame(10 + k, 5000 + k, 1000 * k, "cam", t, earlier, sizes))
+    return held
+
+
+@pytest.mark.parametrize("stitching", [True, False])
+def test_backfilled_boxes_join_the_frames_they_belong_to(tmp_path: Path, stitching: bool) -> None:
+    frames = {
+        0: _tracks(0, [], [], []),
+        1: _tracks(1, [], [], []),
+        2: _tracks(2, [1], [False], [_box(0, 1), _box(1, 1)]),  # track 1 confirmed in frame 2
+        3: _tracks(3, [1], [True], []),
+        4: _tracks(4, [1], [False], []),
+        5: _tracks(5, [1, 2], [False, False], [_box(3, 2), _box(4, 2)]),  # track 2 confirmed in frame 5
+    }
+    held = _held(tmp_path, frames)
+    config = TrackerConfig.preset("default", offline_stitch=stitching)
+    result = held.stitch(config)
+    assert result.merges == [] and result.final_id.get(2, 2) == 2
+    out = list(held.replay(result))
+    held.close()
+    assert not (tmp_path / ".tracks-0.spool").exists()
+
+    assert [h.frame_index for h in out] == [10 + k for k in range(6)]
+    assert [h.stamp_ns for h in out] == [1000 * k for k in range(6)]
+    assert [h.tracks.ids.tolist() for h in out] == [[1], [1], [1], [1, 2], [1, 2], [1, 2]]
+    assert all(h.tracks.backfill == [] for h in out)  # every box placed in its frame
+    for k, tid in [(0, 1), (1, 1), (3, 2), (4, 2)]:
+        t, sizes = out[k].tracks, out[k].sizes
+        assert sizes is not None
+        j = t.ids.tolist().index(tid)
+        assert np.allclose(t.boxes[j], _box(k, tid).box) and t.scores[j] == pytest.approx(_box(k, tid).score)
+        assert not t.coasting[j] and t.det_index[j] == -1
+        assert np.isnan(sizes[j]).all()  # a backfilled box has no depth
+    # the frames' own tracks keep their boxes, states and sizes
+    assert out[3].tracks.coasting.tolist() == [True, False]
+    assert np.allclose(out[3].tracks.boxes[0], frames[3].boxes[0])
+    sizes5 = out[5].sizes
+    assert sizes5 is not None and np.allclose(sizes5, 1.5)
+
+
+def test_the_replay_holds_only_the_frames_waiting_for_a_box(tmp_path: Path) -> None:
+    """400 frames, a track confirmed every 4th frame with boxes of the 2 before: at most 3 frames held."""
+    frames = {}
+    for k in range(400):
+        tid = k // 4 + 1
+        confirm = k % 4 == 3
+        frames[k] = _tracks(
+            k,
+            [tid] if confirm else [],
+            [False] if confirm else [],
+            ([_box(k - 2, tid), _box(k - 1, tid)] if confirm else []),
+        )
+    held = _held(tmp_path, frames)
+    replay = held.replay(held.stitch(TrackerConfig.preset("default", offline_stitch=False)))
+    assert isinstance(replay, GeneratorType)  # its frame's locals: what it holds between two frames
+    held_at_most = 0
+    n = 0
+    for h in replay:
+        assert h.frame_index == 10 + n
+        n += 1
+        frame = replay.gi_frame
+        assert frame is not None
+        held_at_most = max(held_at_most, len(frame.f_locals["window"]) + 1)
+    held.close()
+    assert n == 400
+    assert held_at_most <= 3

@@ -1,0 +1,225 @@
+"""Everything a user can type from the README is run here, in the README's order, in a fresh folder.
+
+The folder starts with what ``agrisort-logs demo`` writes (the README's first command, whose set-up half
+``tests/test_fresh_setup.py`` runs in a fresh virtual environment), plus the files the README says stand
+for the user's own: ``best.onnx`` (the shared apple detector) and ``cvat_export.zip`` (built from the demo's
+ground truth as CVAT exports MOT 1.1). Every ``agrisort-logs`` line of a bash block is run through bash
+with this environment's ``agrisort-logs`` on PATH and must exit 0; every python block is run and must
+exit 0; the yaml block is the manifest the batch line names. Lines that are not ours, or that need what
+no test has (a cluster's head address), are listed in :data:`NOT_RUN` with the reason; an unknown line
+fails the test, so that a new command cannot be added to the README unrun. Inline ``agrisort-logs ...``
+spans are parsed by the real parser, so that their flags cannot drift either.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import pytest
+
+from agrisort_logs.cli import build_parser
+from agrisort_logs.cli.reference import update_readme
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SHARED = ROOT.parent / "shared"
+MODEL = SHARED / "models" / "yolov8n-seg-apple.onnx"
+
+NOT_RUN = {
+    "bash scripts/setup.sh": "the two commands' set-up: tests/test_fresh_setup.py runs them in a fresh venv",
+    "yolo export": "the upstream ultralytics exporter, not a dependency of ours",
+    "python export.py": "the upstream YOLOv5 exporter, not a dependency of ours",
+    "bash benchmarks/run.sh": "the benchmarks (tens of minutes); not a test",
+}
+
+
+@dataclass(frozen=True)
+class Block:
+    """One fenced block of the README."""
+
+    lang: str
+    line: int  # 1-based line of the opening fence
+    text: str
+
+
+def _blocks(text: str) -> list[Block]:
+    out: list[Block] = []
+    lines = text.split("\n")
+    i = 0
+    while i < len(lines):
+        m = re.match(r"^```(\w*)\s*$", lines[i])
+        if m:
+            j = i + 1
+            while not lines[j].startswith("```"):
+                j += 1
+            out.append(Block(m.group(1), i + 1, "\n".join(lines[i + 1 : j])))
+            i = j
+        i += 1
+    return out
+
+
+def _commands(block: Block) -> list[tuple[int, str]]:
+    """The logical lines of a bash block (continuations joined, comments cut), with their README line."""
+    out: list[tuple[int, str]] = []
+    pending = ""
+    start = block.line
+    for k, raw in enumerate(block.text.split("\n")):
+        line = raw.rstrip()
+        if not pending:
+            start = block.line + 1 + k
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        full = (pending + line).strip()
+        pending = ""
+        full = re.sub(r"\s+#.*$", "", full) if not full.startswith("#") else ""
+        if full:
+            out.append((start, full))
+    return out
+
+
+def _readme_items() -> list[tuple[str, Block | tuple[int, str]]]:
+    items: list[tuple[str, Block | tuple[int, str]]] = []
+    for block in _blocks(README.read_text(encoding="utf-8")):
+        if block.lang == "bash":
+            items += [("bash", c) for c in _commands(block)]
+        elif block.lang == "python":
+            items.append(("python", block))
+    return items
+
+
+def _not_run(command: str) -> str | None:
+    return next((why for prefix, why in NOT_RUN.items() if command.startswith(prefix)), None)
+
+
+ITEMS = _readme_items()
+
+
+def _id(item: tuple[str, Block | tuple[int, str]]) -> str:
+    what = item[1]
+    if isinstance(what, Block):
+        return f"L{what.line}-python"
+    return f"L{what[0]}-{what[1][:60]}"
+
+
+@pytest.fixture(scope="module")
+def sandbox(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, dict[str, str]]]:
+    """A folder holding what the demo wrote and the user's stand-in files, and the environment to run in."""
+    root = tmp_path_factory.mktemp("readme")
+    ray_tmp = tempfile.mkdtemp(prefix="r", dir="/tmp")  # Ray's socket paths must stay under 107 bytes
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env["HOME"] = str(root)
+    env["RAY_TMPDIR"] = ray_tmp
+    env["COLUMNS"] = "100"
+    (root / "docs").mkdir()
+    demo = subprocess.run(
+        ["agrisort-logs", "demo", "--no-progress"], cwd=root, env=env, capture_output=True, text=True
+    )
+    assert demo.returncode == 0, demo.stderr
+    assert "| row-1 | 21 | 21 |" in demo.stdout  # the count the README shows
+    if MODEL.is_file():
+        shutil.copy(MODEL, root / "best.onnx")
+    gt = (root / "out/demo/sequences/DemoRow/gt/gt.txt").read_text().splitlines()
+    # CVAT's MOT 1.1: the box, then flag, class, visibility
+    with zipfile.ZipFile(root / "cvat_export.zip", "w") as z:
+        rows = [line.split(",") for line in gt]
+        z.writestr("gt/gt.txt", "".join(f"{','.join(r[:6])},1,1,1.0\n" for r in rows))
+        z.writestr("gt/labels.txt", "grape bunch\n")
+    yaml = [b for b in _blocks(README.read_text(encoding="utf-8")) if b.lang == "yaml"]
+    assert len(yaml) == 1, "the README's one yaml block is the batch manifest"
+    (root / "manifest.yaml").write_text(yaml[0].text + "\n")
+    yield root, env
+    shutil.rmtree(ray_tmp, ignore_errors=True)
+
+
+@pytest.mark.parametrize("item", ITEMS, ids=[_id(i) for i in ITEMS])
+def test_readme(item: tuple[str, Block | tuple[int, str]], sandbox: tuple[Path, dict[str, str]]) -> None:
+    root, env = sandbox
+    what = item[1]
+    if isinstance(what, Block):
+        run = subprocess.run(
+            [sys.executable, "-c", what.text], cwd=root, env=env, capture_output=True, text=True, timeout=300
+        )
+        assert run.returncode == 0, f"README line {what.line}: {run.stderr[-3000:]}"
+        return
+    line, command = what
+    why = _not_run(command)
+    if why is not None:
+        pytest.skip(f"README line {line}: {why}")
+    assert command.startswith("agrisort-logs "), f"README line {line}: no rule to run {command!r}; add one"
+    if "--model best.onnx" in command and not MODEL.is_file():
+        pytest.skip(f"{MODEL} is absent (../shared)")
+    run = subprocess.run(
+        ["bash", "-c", command], cwd=root, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert run.returncode == 0, f"README line {line}: {command}\n{run.stdout[-2000:]}\n{run.stderr[-3000:]}"
+    if "--json" in command and ">" not in command:  # one JSON document (process: one per line)
+        docs = run.stdout.splitlines() if command.startswith("agrisort-logs process") else [run.stdout]
+        assert all(json.loads(d) is not None for d in docs if d.strip())
+    if "docs/tracks.jpg" in command:  # the README's picture is what this command makes
+        made = cv2.imread(str(root / "docs" / "tracks.jpg"))
+        kept = cv2.imread(str(ROOT / "docs" / "tracks.jpg"))
+        assert made is not None and kept is not None and made.shape == kept.shape
+        assert (ROOT / "docs" / "tracks.jpg").stat().st_size < 100_000  # kept small
+
+
+def test_every_readme_line_has_a_rule() -> None:
+    for kind, what in ITEMS:
+        if kind == "bash":
+            line, command = what  # type: ignore[misc]
+            known = command.startswith("agrisort-logs ") or _not_run(command) is not None
+            assert known, f"README line {line}: {command!r}"
+
+
+def _inline_commands(text: str) -> list[str]:
+    spans = re.findall(r"`(agrisort-logs [^`]+)`", text)
+    spans = [s for s in spans if len(s.split()) > 2]  # a command's name alone is prose, not a command line
+    return [s for s in spans if not re.search(r"[<\[]|\.\.\.|\bOUT\b|RECORDING|INPUT", s)]
+
+
+@pytest.mark.parametrize("span", _inline_commands(README.read_text(encoding="utf-8")))
+def test_inline_commands_parse(span: str) -> None:
+    command = re.split(r"\s(?:\\?\||>|;|&&)\s", span)[0]  # the part before a pipe or a redirection
+    argv = shlex.split(command)[1:]
+    try:
+        build_parser().parse_args(argv)
+    except SystemExit as err:
+        pytest.fail(f"README: `{span}` does not parse (exit {err.code})")
+
+
+def test_command_reference_is_current() -> None:
+    assert update_readme(README, check=True), "run: python -m agrisort_logs.cli.reference README.md"
+
+
+def _slug(title: str) -> str:
+    s = title.strip().lower()
+    s = re.sub(r"[^\w\- ]", "", s)
+    return s.replace(" ", "-")
+
+
+def test_links_inside_the_readme_resolve() -> None:
+    text = README.read_text(encoding="utf-8")
+    in_code = False
+    slugs = set()
+    for line in text.split("\n"):
+        if line.startswith("```"):
+            in_code = not in_code
+        elif not in_code and line.startswith("#"):
+            slugs.add(_slug(line.lstrip("#")))
+    for target in re.findall(r"\]\(#([^)]+)\)", text):
+        assert target in slugs, f"README: link to #{target}, which no heading makes"
+    for path in re.findall(r"\]\((?!#|https?:)([^)]+)\)", text):
+        assert (ROOT / path).exists(), f"README: link to {path}, which is not in the repository"
