@@ -223,3 +223,19 @@ def test_links_inside_the_readme_resolve() -> None:
         assert target in slugs, f"README: link to #{target}, which no heading makes"
     for path in re.findall(r"\]\((?!#|https?:)([^)]+)\)", text):
         assert (ROOT / path).exists(), f"README: link to {path}, which is not in the repository"
+
+
+def _benchmark_commands(text: str) -> list[str]:
+    spans = re.findall(r"`(python benchmarks/\w+\.py[^`]*)`", text)
+    return sorted({re.sub(r"\[([^\]]*)\]", r"\1", s).strip() for s in spans})
+
+
+@pytest.mark.parametrize("command", _benchmark_commands(README.read_text(encoding="utf-8")))
+def test_benchmark_commands_parse(command: str) -> None:
+    """The benchmarks take minutes, so their command lines are checked by their own parsers (--help last)."""
+    argv = shlex.split(command)[1:]
+    run = subprocess.run(
+        [sys.executable, *argv, "--help"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert run.returncode == 0, f"README: `{command}`: {run.stderr[-2000:]}"
+    assert "usage:" in run.stdout
