@@ -39,7 +39,7 @@ from agrisort_logs.mot import (  # noqa: E402
     read_sequence_info,
     write_results,
 )
-from agrisort_logs.pipeline.sequence import tracks_to_rows  # noqa: E402
+from agrisort_logs.pipeline.sequence import backfill_rows, tracks_to_rows  # noqa: E402
 from benchmarks.breakdown import print_table, sequence_breakdown  # noqa: E402
 from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
 
@@ -128,6 +128,9 @@ def ours(
             spent += time.perf_counter() - t0
             rows.extend(tracks_to_rows(tracks))
             motions.append(tracks.motion.matrix)
+        t0 = time.perf_counter()  # the end of the recording: the tracks it cut short (end_confirm)
+        rows.extend(backfill_rows(tracker.finish()))
+        spent += time.perf_counter() - t0
         if motions_out is not None:
             motions_out[info.name] = motions
         if config.offline_stitch:  # the offline pass is part of the default preset, timed with it

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 
 from tracker.association import assign, iou_matrix, visible_fraction
 from tracker.base import BackfilledBox, MotionSource, Tracker, Tracks
 from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
-from tracker.cmc import CameraMotion, MotionEstimator, check_frame, make_estimator
+from tracker.cmc import CameraMotion, MotionEstimator, make_estimator
 from tracker.config import TrackerConfig
 from tracker.errors import InputError
+from tracker.inputs import Detections, frame_input
 from tracker.kalman import BoxKalmanFilter
 from tracker.reregister import map_offset
 
@@ -25,15 +24,6 @@ Image = NDArray[np.uint8]
 
 # seconds summed frame by frame carry rounding error: 60 * (1 / 30) > 2.0
 _EPS = 1e-6
-
-
-@dataclass(frozen=True)
-class _Detections:
-    """The detections of one frame that take part in association."""
-
-    index: IntArray  # (K,) their indices in the input
-    boxes: FloatArray  # (K, 4) [x1, y1, x2, y2]
-    scores: FloatArray  # (K,)
 
 
 class AgriSORT(Tracker):
@@ -163,48 +153,14 @@ class AgriSORT(Tracker):
         Returns:
             The tracks reported in this frame.
         """
-        dets, scale = self._check_inputs(boxes, scores, frame, image_size)
+        dets, scale, size = frame_input(boxes, scores, frame, image_size, self._size, self.config.min_score)
+        self._size = size
         frame_index, dt, cam, source = self._predict(frame, motion, scale, timestamp)
         match_det, det_free = self._associate(dets)
         track_det = self._apply_matches(match_det, dets, dt)
         track_det = self._spawn(det_free, dets, track_det, dt)
         backfill, track_det = self._confirm_and_prune(frame_index, track_det)
         return self._report(frame_index, track_det, cam, source, backfill)
-
-    def _check_inputs(
-        self, boxes: FloatArray, scores: FloatArray, frame: Image | None, image_size: tuple[int, int] | None
-    ) -> tuple[_Detections, float]:
-        """Validate one frame's input, record the image size and keep the usable detections.
-
-        Returns:
-            The detections with a high enough score and a non-empty box, and the scale from
-            the frame's pixels to the pixels the boxes refer to (1.0 unless both are known).
-        """
-        det_boxes = np.asarray(boxes, dtype=np.float64)
-        det_scores = np.asarray(scores, dtype=np.float64).reshape(-1)
-        if det_boxes.size == 0:
-            det_boxes = det_boxes.reshape(0, 4)
-        if det_boxes.ndim != 2 or det_boxes.shape[1] != 4 or det_boxes.shape[0] != det_scores.shape[0]:
-            raise InputError(
-                f"boxes must be (N, 4) with N scores, got boxes {det_boxes.shape} "
-                f"and scores {det_scores.shape}"
-            )
-        if not (np.all(np.isfinite(det_boxes)) and np.all(np.isfinite(det_scores))):
-            raise InputError("boxes and scores must be finite numbers")
-        scale = 1.0
-        if image_size is not None:
-            if image_size[0] <= 0 or image_size[1] <= 0:
-                raise InputError(f"image_size must be positive, got {image_size}")
-            self._size = (int(image_size[0]), int(image_size[1]))
-        if frame is not None:
-            check_frame(frame)
-            if image_size is None:
-                self._size = (int(frame.shape[1]), int(frame.shape[0]))
-            elif self._size is not None:
-                scale = frame.shape[1] / self._size[0]
-        valid = (det_scores >= self.config.min_score) & np.all(det_boxes[:, 2:] > det_boxes[:, :2], axis=1)
-        det_idx = np.flatnonzero(valid)
-        return _Detections(det_idx, det_boxes[det_idx], det_scores[det_idx]), scale
 
     def _predict(
         self, frame: Image | None, motion: FloatArray | None, scale: float, timestamp: float | None
@@ -221,7 +177,7 @@ class AgriSORT(Tracker):
         self._kf.predict(cam.matrix, dt, self.config.predict_size)
         return frame_index, dt, cam, source
 
-    def _associate(self, detections: _Detections) -> tuple[IntArray, BoolArray]:
+    def _associate(self, detections: Detections) -> tuple[IntArray, BoolArray]:
         """Match the predicted tracks to the detections, pass by pass.
 
         The first pass matches the active tracks to the (high-score) detections; then, as the
@@ -251,13 +207,13 @@ class AgriSORT(Tracker):
             det_free[dets[res.cols]] = False
             return tracks[res.rows]
 
-        first = run_pass(np.flatnonzero(active), np.flatnonzero(high), cfg.iou_threshold)
+        first = run_pass(active.nonzero()[0], high.nonzero()[0], cfg.iou_threshold)
         if cfg.refine_motion:
             self._refine_motion(first, match_det, t_boxes, d_boxes)
         if cfg.low_score_pass:
             run_pass(
-                np.flatnonzero(active & confirmed & (match_det < 0)),
-                np.flatnonzero(det_free & ~high),
+                (active & confirmed & (match_det < 0)).nonzero()[0],
+                (det_free & ~high).nonzero()[0],
                 cfg.low_iou_threshold,
             )
         if cfg.world_memory:
@@ -265,7 +221,7 @@ class AgriSORT(Tracker):
                 remembered = confirmed & (match_det < 0) & self._past(cfg.max_coast_s)
                 self._reregister(remembered, visible >= cfg.min_visible, t_boxes, d_boxes[det_free & high])
             run_pass(
-                np.flatnonzero(confirmed & (match_det < 0)), np.flatnonzero(det_free & high), cfg.memory_iou
+                (confirmed & (match_det < 0)).nonzero()[0], (det_free & high).nonzero()[0], cfg.memory_iou
             )
         return match_det, det_free
 
@@ -277,10 +233,10 @@ class AgriSORT(Tracker):
         A loop closure on the remembered bunches (:func:`tracker.reregister.map_offset`); ``t_boxes`` is
         updated in place.
         """
-        seen = np.flatnonzero(remembered & in_view)
+        seen = (remembered & in_view).nonzero()[0]
         offset = map_offset(self._kf.x[seen], xyxy_to_cxcywh(free), self.config.reregister_support)
         if offset is not None:
-            rows = np.flatnonzero(remembered)
+            rows = remembered.nonzero()[0]
             self._kf.shift(rows, offset)
             t_boxes[rows] = cxcywh_to_xyxy(self._kf.x[rows])
             self.reregistrations += 1
@@ -299,18 +255,18 @@ class AgriSORT(Tracker):
             residual = np.median(
                 xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0
             )
-            rest = np.flatnonzero(match_det < 0)
+            rest = (match_det < 0).nonzero()[0]
             kf.shift(rest, residual)
             t_boxes[rest] = cxcywh_to_xyxy(kf.x[rest])
 
-    def _apply_matches(self, match_det: IntArray, dets: _Detections, dt: float) -> NDArray[np.int64]:
+    def _apply_matches(self, match_det: IntArray, dets: Detections, dt: float) -> NDArray[np.int64]:
         """Correct the matched tracks with their detections and count hits and misses.
 
         Returns:
             For each track, the input index of its detection in this frame (-1: none).
         """
         kf, det_idx, d_boxes, d_scores = self._kf, dets.index, dets.boxes, dets.scores
-        matched = np.flatnonzero(match_det >= 0)
+        matched = (match_det >= 0).nonzero()[0]
         kf.update(matched, xyxy_to_cxcywh(d_boxes[match_det[matched]]), dt)
         m_scores = d_scores[match_det[matched]]
         self._hits[matched] += 1
@@ -324,7 +280,7 @@ class AgriSORT(Tracker):
         return np.where(match_det >= 0, det_idx[np.maximum(match_det, 0)] if len(det_idx) else -1, -1)
 
     def _spawn(
-        self, det_free: BoolArray, dets: _Detections, track_det: NDArray[np.int64], dt: float
+        self, det_free: BoolArray, dets: Detections, track_det: NDArray[np.int64], dt: float
     ) -> NDArray[np.int64]:
         """Start a tentative track at every detection left unmatched.
 
@@ -332,7 +288,7 @@ class AgriSORT(Tracker):
             ``track_det`` extended with the input index of each new track's detection.
         """
         det_idx, d_boxes, d_scores = dets.index, dets.boxes, dets.scores
-        new = np.flatnonzero(det_free)
+        new = det_free.nonzero()[0]
         if len(new):
             self._kf.add(xyxy_to_cxcywh(d_boxes[new]), dt)
             keys = np.arange(self._next_key, self._next_key + len(new), dtype=np.int64)
@@ -357,7 +313,7 @@ class AgriSORT(Tracker):
         mean_score = self._score_sum / np.maximum(self._hits, 1)
         earned = (self._hits >= cfg.min_hits) & (mean_score >= cfg.confirm_score)
         earned |= self._last_score >= cfg.instant_score
-        promote = np.flatnonzero(tentative & earned & (self._misses == 0))
+        promote = (tentative & earned & (self._misses == 0)).nonzero()[0]
         out: list[BackfilledBox] = []
         for i in promote:
             self._id[i] = self._next_id
@@ -365,11 +321,11 @@ class AgriSORT(Tracker):
             for f, box, score in self._history.pop(int(self._key[i]), []):
                 out.append(BackfilledBox(f, int(self._id[i]), box, score))
         if cfg.backfill:
-            still = np.flatnonzero((self._id == 0) & (track_det >= 0))
-            boxes = cxcywh_to_xyxy(x[still])
+            still = ((self._id == 0) & (track_det >= 0)).nonzero()[0]
+            boxes = self._clip(cxcywh_to_xyxy(x[still]))
             for j, i in enumerate(still):
                 self._history.setdefault(int(self._key[i]), []).append(
-                    (frame_index, self._clip(boxes[j : j + 1])[0], float(self._last_score[i]))
+                    (frame_index, boxes[j], float(self._last_score[i]))
                 )
         # drop tentative tracks that missed too often, and confirmed ones past their time
         drop = (self._id == 0) & (self._misses > cfg.tentative_max_misses)
@@ -388,11 +344,36 @@ class AgriSORT(Tracker):
             track_det = track_det[keep]
         return out, track_det
 
+    def finish(self) -> list[BackfilledBox]:
+        """End the recording (offline runs): confirm the tentative tracks that it cut short.
+
+        With ``config.end_confirm``, a tentative track first detected in the last ``min_hits - 1`` frames
+        (the recording ended before it could have ``min_hits`` detections) is confirmed where its mean
+        score is at least ``config.end_score``. Call it once, after the last :meth:`update`.
+
+        Returns:
+            The boxes of the tracks confirmed now, with their new ids, as ``Tracks.backfill`` holds those
+            of tracks confirmed during the run (empty without ``end_confirm`` or ``backfill``).
+        """
+        cfg = self.config
+        out: list[BackfilledBox] = []
+        if not cfg.end_confirm:
+            return out
+        mean_score = self._score_sum / np.maximum(self._hits, 1)
+        for i in ((self._id == 0) & (mean_score >= cfg.end_score)).nonzero()[0]:
+            history = self._history.get(int(self._key[i]))
+            if history and self._frame_index - history[0][0] < cfg.min_hits:
+                self._id[i] = self._next_id
+                self._next_id += 1
+                out.extend(BackfilledBox(f, int(self._id[i]), box, s) for f, box, s in history)
+                del self._history[int(self._key[i])]
+        return out
+
     def _clip(self, boxes: FloatArray) -> FloatArray:
         if self._size is None:
             return boxes
         w, h = self._size
-        return np.clip(boxes, 0.0, [w, h, w, h])
+        return np.minimum(np.maximum(boxes, 0.0), (w, h, w, h))  # np.clip's values, to the bit, faster
 
     def _report(
         self,
@@ -407,7 +388,7 @@ class AgriSORT(Tracker):
         vis = visible_fraction(boxes, self._size)
         matched = track_det >= 0
         show = (self._id > 0) & (vis >= cfg.min_visible) & (matched | ~self._past(cfg.max_coast_s))
-        idx = np.flatnonzero(show)
+        idx = show.nonzero()[0]
         order = idx[np.argsort(self._id[idx], kind="stable")]
         return Tracks(
             frame_index=frame_index,

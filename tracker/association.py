@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
+
+from tracker.lsap import linear_sum_assignment
 
 __all__ = ["Assignment", "assign", "iou_matrix", "visible_fraction"]
 
@@ -33,12 +34,13 @@ def iou_matrix(a: FloatArray, b: FloatArray) -> FloatArray:
         return np.zeros((a.shape[0], b.shape[0]))
     iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
     ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
-    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
-    area_a = np.clip(a[:, 2] - a[:, 0], 0, None) * np.clip(a[:, 3] - a[:, 1], 0, None)
-    area_b = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
+    # np.maximum(x, 0.0) is np.clip(x, 0, None) to the bit (NaN and -0.0 included), at a fifth of the cost
+    inter = np.maximum(iw, 0.0) * np.maximum(ih, 0.0)
+    area_a = np.maximum(a[:, 2] - a[:, 0], 0.0) * np.maximum(a[:, 3] - a[:, 1], 0.0)
+    area_b = np.maximum(b[:, 2] - b[:, 0], 0.0) * np.maximum(b[:, 3] - b[:, 1], 0.0)
     union = area_a[:, None] + area_b[None, :] - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.where(union > 0, inter / union, 0.0)
+    # inter / union where union > 0, else 0 (what np.where gives, without dividing by zero)
+    out: FloatArray = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
     return out
 
 
@@ -55,11 +57,12 @@ def visible_fraction(boxes: FloatArray, size: tuple[int, int] | None) -> FloatAr
     if size is None or boxes.shape[0] == 0:
         return np.ones(boxes.shape[0])
     w, h = size
-    cw = np.clip(np.minimum(boxes[:, 2], w) - np.maximum(boxes[:, 0], 0), 0, None)
-    ch = np.clip(np.minimum(boxes[:, 3], h) - np.maximum(boxes[:, 1], 0), 0, None)
+    cw = np.maximum(np.minimum(boxes[:, 2], w) - np.maximum(boxes[:, 0], 0), 0.0)
+    ch = np.maximum(np.minimum(boxes[:, 3], h) - np.maximum(boxes[:, 1], 0), 0.0)
     area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(area > 0, cw * ch / area, 0.0)
+    inside = cw * ch
+    out: FloatArray = np.divide(inside, area, out=np.zeros_like(inside), where=area > 0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -109,4 +112,4 @@ def assign(similarity: FloatArray, threshold: float) -> Assignment:
     row_free[rows] = False
     col_free = np.ones(m, bool)
     col_free[cols] = False
-    return Assignment(rows, cols, np.flatnonzero(row_free), np.flatnonzero(col_free))
+    return Assignment(rows, cols, row_free.nonzero()[0], col_free.nonzero()[0])

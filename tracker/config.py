@@ -51,6 +51,11 @@ class TrackerConfig:
             both presets: with a few matches that residual is mostly detection noise, and applied every
             frame it random-walks the remembered tracks, so bunches seen again get new ids).
         backfill: When a track is confirmed, also report its tentative boxes (offline runs).
+        end_confirm: At the end of the recording (:meth:`tracker.AgriSORT.finish`, offline runs), confirm
+            a tentative track first detected in its last ``min_hits - 1`` frames (the recording ended
+            before it could have ``min_hits`` detections) where its mean score is at least ``end_score``.
+            Its boxes are backfilled ones: without ``backfill`` nothing is confirmed.
+        end_score: Mean detection score of a track confirmed at the end of the recording (end_confirm).
         offline_stitch: After the whole sequence, join the tracklets of one bunch in the row frame
             (:func:`tracker.stitch.stitch`); applied by ``track`` (the MOT-sequence runner).
         stitch_distance: Largest row-frame distance of two tracklets of one bunch, in box sizes.
@@ -82,6 +87,8 @@ class TrackerConfig:
     reregister_support: int = 2
     refine_motion: bool = False
     backfill: bool = False
+    end_confirm: bool = False
+    end_score: float = 0.7
     offline_stitch: bool = False
     stitch_distance: float = 1.0
     stitch_size_ratio: float = 2.0
@@ -138,6 +145,7 @@ class TrackerConfig:
                 world_memory=True,
                 memory_iou=0.25,
                 backfill=True,
+                end_confirm=True,
                 offline_stitch=True,
                 reregister=True,
             )

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from tracker.errors import InputError
+from tracker.lsap import linear_sum_assignment
 
 __all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
 

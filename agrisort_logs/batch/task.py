@@ -15,7 +15,7 @@ import logging
 import os
 import socket
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,11 @@ class TaskSpec:
         cv_threads: OpenCV's threads in the worker (0: OpenCV's default, one per core). A batch keeps
             every core busy with a recording each, and OpenCV's own threads would only contend with the
             other workers (on 2 cores, 1 thread a worker processes about 15% more frames per CPU second).
+        decode_workers: Image-decoding threads of a task without a detector model, in place of
+            ``options.decode_workers`` (0: the worker decodes on its own thread). For the same reason: a
+            decoding thread lets one recording use about 1.3 cores, which a batch with a recording on
+            every core has not got to spare; the CPU time per frame and the outputs are the same either
+            way. A task with a model keeps ``options.decode_workers`` (decoding overlaps inference).
     """
 
     path: Path
@@ -54,6 +59,13 @@ class TaskSpec:
     fingerprint: Fingerprint
     num_gpus: float = 0.0
     cv_threads: int = 1
+    decode_workers: int = 0
+
+    def worker_options(self) -> ProcessOptions:
+        """The process options the worker runs the recording with (:attr:`decode_workers` applied)."""
+        if self.options.model is not None:
+            return self.options
+        return replace(self.options, decode_workers=max(0, self.decode_workers))
 
 
 @dataclass
@@ -186,7 +198,7 @@ def run_task(spec: TaskSpec) -> TaskResult:
     logger.addHandler(collect)
     try:
         summary = process_recording(
-            spec.path, spec.out, spec.options, name=spec.name, name_reason=spec.name_reason
+            spec.path, spec.out, spec.worker_options(), name=spec.name, name_reason=spec.name_reason
         )
         result.frames = sum(c.frames_decoded for c in summary.cameras)
         result.bunches = summary.bunches

@@ -8,7 +8,9 @@ boxes backfilled into it later (when their track was confirmed) among its tracks
 frame show every box tracks.parquet has for it. A frame waits only until the last frame that backfills
 into it has been read back (a few frames: the confirmation delay), so the replay holds a short window,
 never the recording. A coasting box whose final id has a matched box in that frame (the two tracklets of
-one bunch overlapping by a coasting tail) is dropped.
+one bunch overlapping by a coasting tail) is dropped. The boxes of the tracks the end of the recording
+confirms (:meth:`tracker.AgriSORT.finish`, given to :meth:`HeldTracks.end`) are stitched and placed into
+their own frames the same way.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ class HeldTracks:
         self._boxes: list[NDArray[np.float32]] = []
         self._tracker_frames = 0
         self._reach = array("q")  # per frame: the earliest tracker frame its backfilled boxes go to
+        self._end: list[BackfilledBox] = []  # the boxes of the tracks confirmed at the end
 
     def add(self, held: HeldFrame) -> None:
         """Spool one tracked frame and keep its matched boxes for stitching."""
@@ -94,6 +97,19 @@ class HeldTracks:
         self._tracker_frames += 1
         self._reach.append(min((b.frame_index for b in t.backfill), default=k))
         pickle.dump(held, self._fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def end(self, boxes: list[BackfilledBox]) -> None:
+        """Keep the boxes of the tracks the end of the recording confirmed (:meth:`tracker.AgriSORT.finish`).
+
+        Call it after the last :meth:`add` and before :meth:`stitch`: the boxes are stitched like the
+        others and replayed into their own frames, which are all held (they are the last few).
+        """
+        if self._fh is None:
+            raise ValueError(f"{self.spool}: already replayed")
+        self._frames.append(np.array([b.frame_index for b in boxes], np.int64))
+        self._ids.append(np.array([b.track_id for b in boxes], np.int64))
+        self._boxes.append(np.array([b.box for b in boxes], np.float32).reshape(-1, 4))
+        self._end.extend(boxes)
 
     def stitch(self, config: TrackerConfig) -> StitchResult:
         """Decide the final ids (:func:`tracker.stitch.stitch` in the row frame).
@@ -128,8 +144,10 @@ class HeldTracks:
             self._fh = None
         final = result.final_id
         reach = np.frombuffer(self._reach, np.int64) if len(self._reach) else np.zeros(0, np.int64)
-        # after[p]: the earliest frame any frame read after the p-th backfills into (no later: +inf)
-        after = np.append(np.minimum.accumulate(reach[::-1])[::-1][1:], np.iinfo(np.int64).max)
+        # after[p]: the earliest frame any frame read after the p-th backfills into, or the boxes of the
+        # end (the tracks confirmed by end_confirm) go to (none: +inf)
+        end = min((b.frame_index for b in self._end), default=np.iinfo(np.int64).max)
+        after = np.minimum.accumulate(np.append(reach, end)[::-1])[::-1][1:]
         window: deque[HeldFrame] = deque()  # read back, waiting for boxes backfilled into them
         placed: dict[int, list[BackfilledBox]] = {}  # by tracker frame index, for the frames waiting
         with self.spool.open("rb") as fh:
@@ -148,6 +166,13 @@ class HeldTracks:
                 while window and window[0].tracks.frame_index < after[p]:
                     done = window.popleft()
                     yield _with_backfilled(done, placed.pop(done.tracks.frame_index))
+        for b in self._end:  # their frames, the last few tracked, are all still waiting in the window
+            placed[b.frame_index].append(
+                BackfilledBox(b.frame_index, final.get(b.track_id, b.track_id), b.box, b.score)
+            )
+        while window:
+            done = window.popleft()
+            yield _with_backfilled(done, placed.pop(done.tracks.frame_index))
 
     def _final(self, t: Tracks, final: dict[int, int]) -> tuple[Tracks, NDArray[np.intp]]:
         """The frame's tracks with final ids, and which of the reported ones they are, in their order."""

@@ -19,10 +19,10 @@ from typing import Literal
 import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from agrisort_logs.count.depth import Intrinsics
 from agrisort_logs.count.rowmap import GnssTrack, RowMap
+from tracker.lsap import linear_sum_assignment
 
 __all__ = ["CAMERA_SIDES", "DEFAULT_MERGE_TOLERANCE_M", "CameraSide", "merge_sightings", "place_in_world"]
 

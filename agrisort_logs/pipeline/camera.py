@@ -120,6 +120,16 @@ class Camera:
         while len(self.earlier) > _EARLIER_FRAMES:
             del self.earlier[next(iter(self.earlier))]
 
+    def end(self) -> None:
+        """End the camera's tracking: the tracks the end of the recording confirms go to the held tracks.
+
+        They are those it cut short (:meth:`tracker.AgriSORT.finish`), placed into their own frames (the
+        last few, all held) by the replay; call it before the stitching. Without held tracks there is no
+        backfill, so the tracker has no boxes to give at the end.
+        """
+        if self.held is not None:
+            self.held.end(self.tracker.finish())
+
     def finish(self, path: Path) -> CameraSummary:
         """The camera's summary, with the tracker's and the source's counts; warns about the pairing."""
         s = self.summary

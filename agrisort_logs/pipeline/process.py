@@ -260,6 +260,7 @@ class _Run:
             if cam.held is None:
                 continue
             t0 = time.perf_counter()
+            cam.end()
             cam.stitched = cam.held.stitch(self.opts.config)
             t1 = time.perf_counter()
             self.timings["stitch"] = self.timings.get("stitch", 0.0) + t1 - t0

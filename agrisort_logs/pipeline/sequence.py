@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,13 +23,14 @@ from agrisort_logs.mot import (
     write_results,
 )
 from agrisort_logs.recording.imagedecode import decode_encoded, flush_stderr
-from tracker import AgriSORT, Merge, TrackerConfig, Tracks
+from tracker import AgriSORT, BackfilledBox, Merge, TrackerConfig, Tracks
 from tracker.base import MotionSource
 from tracker.boxes import xyxy_to_xywh
 
 __all__ = [
     "FrameMotion",
     "SequenceRun",
+    "backfill_rows",
     "iter_frames",
     "read_frame",
     "track_frames",
@@ -140,7 +141,14 @@ def tracks_to_rows(tracks: Tracks) -> list[ResultRow]:
     xywh = xyxy_to_xywh(tracks.boxes)
     for i, (x, y, w, h), s, c in zip(tracks.ids, xywh.tolist(), tracks.scores, tracks.coasting, strict=True):
         out.append((f, int(i), x, y, w, h, 0.0 if c else float(s)))
-    for b in tracks.backfill:
+    out.extend(backfill_rows(tracks.backfill))
+    return out
+
+
+def backfill_rows(boxes: Iterable[BackfilledBox]) -> list[ResultRow]:
+    """MOT result rows of backfilled boxes (``Tracks.backfill``, or :meth:`tracker.AgriSORT.finish`'s)."""
+    out: list[ResultRow] = []
+    for b in boxes:
         x, y, w, h = xyxy_to_xywh(b.box)[0].tolist()
         out.append((b.frame_index + 1, b.track_id, x, y, w, h, b.score))
     return out
@@ -154,7 +162,11 @@ def track_frames(
     run: SequenceRun,
     progress: bool = False,
 ) -> None:
-    """Feed frames and their detections to the tracker; rows and timings go to ``run``."""
+    """Feed frames and their detections to the tracker, then end it; rows and timings go to ``run``.
+
+    The rows include the boxes of the tracks the end of the sequence confirms
+    (:meth:`tracker.AgriSORT.finish`), as the backfilled boxes of tracks confirmed along the way.
+    """
     size = (info.width, info.height)
     bar = None
     if progress:
@@ -175,6 +187,9 @@ def track_frames(
             bar.update(1)
     if bar is not None:
         bar.close()
+    t0 = time.perf_counter()  # the end of the sequence: the tracks it cut short (end_confirm)
+    run.rows.extend(backfill_rows(tracker.finish()))
+    run.tracker_seconds += time.perf_counter() - t0
     run.tracks = tracker.track_count
     run.motion_failures = tracker.motion_failures
 

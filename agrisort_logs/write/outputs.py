@@ -63,7 +63,16 @@ def _pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True  # someone else's live process
-    return True
+    return not _zombie(pid)
+
+
+def _zombie(pid: int) -> bool:
+    """A process that has exited but not been reaped yet (a killed run's orphan, until init reaps it)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False  # no /proc (not Linux): take the signal's word for it
+    return stat[stat.rfind(")") + 2 :].startswith(("Z", "X"))
 
 
 def remove_stale(final: Path) -> list[Path]:

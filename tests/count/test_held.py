@@ -109,3 +109,30 @@ def test_the_replay_holds_only_the_frames_waiting_for_a_box(tmp_path: Path) -> N
     held.close()
     assert n == 400
     assert held_at_most <= 3
+
+
+@pytest.mark.parametrize("stitching", [True, False])
+def test_the_boxes_of_the_end_join_their_frames_with_their_final_ids(tmp_path: Path, stitching: bool) -> None:
+    """AgriSORT.finish's boxes (end_confirm), given to end(): stitched like the rest, in their own frames."""
+    frames = {k: _tracks(k, [1], [False], []) for k in range(4)}  # track 1 seen in frames 0-3, then gone
+    frames |= {k: _tracks(k, [], [], []) for k in range(4, 8)}
+    held = _held(tmp_path, frames)
+    near = frames[3].boxes[0] + 2.0  # where track 1 was last: one bunch, its two tracklets
+    end = [BackfilledBox(6, 7, near, 0.75), BackfilledBox(7, 7, near + 1.0, 0.8), _box(7, 8)]
+    held.end(end)
+    result = held.stitch(TrackerConfig.preset("default", offline_stitch=stitching))
+    out = list(held.replay(result))
+    with pytest.raises(ValueError, match="already replayed"):
+        held.end([])
+    held.close()
+
+    seven = result.final_id.get(7, 7)
+    assert seven == (1 if stitching else 7)  # stitched to the tracklet it continues
+    assert [h.frame_index for h in out] == [10 + k for k in range(8)]
+    assert [h.tracks.ids.tolist() for h in out[4:]] == [[], [], [seven], sorted([seven, 8])]
+    assert all(h.tracks.backfill == [] for h in out)
+    for b in end:
+        t = out[b.frame_index].tracks
+        j = t.ids.tolist().index(result.final_id.get(b.track_id, b.track_id))
+        assert np.allclose(t.boxes[j], b.box) and t.scores[j] == pytest.approx(b.score)
+        assert not t.coasting[j] and t.det_index[j] == -1
