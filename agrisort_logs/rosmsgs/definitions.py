@@ -22,7 +22,6 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import MessageError
-from agrisort_logs.rosmsgs.sharedstore import clone_store
 
 __all__ = [
     "ANNOTATIONS_TYPE",
@@ -203,10 +202,6 @@ def check_version(ros_version: int) -> None:
         raise MessageError(f"unsupported ROS version {ros_version!r}: expected 1 or 2")
 
 
-_TEMPLATES: dict[int, Typestore] = {}
-"""The store of each ROS version that :func:`make_typestore` hands out copies of (never itself)."""
-
-
 def make_typestore(ros_version: int) -> Typestore:
     """Create a new rosbags typestore with ``foxglove_msgs`` and ``vision_msgs`` registered.
 
@@ -214,21 +209,12 @@ def make_typestore(ros_version: int) -> Typestore:
         ros_version: 2 for a ROS 2 Humble store (CDR), 1 for a ROS 1 Noetic store.
 
     Returns:
-        A fresh typestore: what it registers no other store sees. Its (de)serialisers, compiled on first
-        use, are shared with the process's other stores where the definitions are the same
-        (:class:`~agrisort_logs.rosmsgs.sharedstore.SharingTypestore`).
+        A fresh typestore (nothing is shared between calls).
 
     Raises:
         MessageError: ``ros_version`` is not 1 or 2, or a definition cannot be registered.
     """
     check_version(ros_version)
-    template = _TEMPLATES.get(ros_version)
-    if template is None:
-        template = _TEMPLATES.setdefault(ros_version, _new_typestore(ros_version))
-    return clone_store(template)
-
-
-def _new_typestore(ros_version: int) -> Typestore:
     if ros_version == 2:
         store = get_typestore(Stores.ROS2_HUMBLE)
         definitions = {**FOXGLOVE_MSGS_ROS2, **VISION_MSGS_ROS2}
