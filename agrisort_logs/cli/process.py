@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -146,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
             failed += 1
             continue
         if args.json:
-            print(json.dumps(asdict(summary)), flush=True)
+            print(summary.to_json(indent=None), flush=True)
             continue
         if header:  # only above a first row: errors alone print no empty table
             print(

@@ -84,16 +84,10 @@ class HeldTracks:
         t = held.tracks
         k = t.frame_index
         matched = ~t.coasting
-        frames = [
-            np.full(int(matched.sum()), k, np.int64),
-            np.array([b.frame_index for b in t.backfill], np.int64),
-        ]
-        self._frames.extend(frames)
-        self._ids.extend(
-            [t.ids[matched].astype(np.int64), np.array([b.track_id for b in t.backfill], np.int64)]
-        )
-        bf = np.array([b.box for b in t.backfill], np.float32).reshape(-1, 4)
-        self._boxes.extend([t.boxes[matched].astype(np.float32), bf])
+        self._frames.append(np.full(int(matched.sum()), k, np.int64))
+        self._ids.append(t.ids[matched].astype(np.int64))
+        self._boxes.append(t.boxes[matched].astype(np.float32))
+        self._keep(t.backfill)
         self._tracker_frames += 1
         self._reach.append(min((b.frame_index for b in t.backfill), default=k))
         pickle.dump(held, self._fh, protocol=pickle.HIGHEST_PROTOCOL)
@@ -106,10 +100,14 @@ class HeldTracks:
         """
         if self._fh is None:
             raise ValueError(f"{self.spool}: already replayed")
+        self._keep(boxes)
+        self._end.extend(boxes)
+
+    def _keep(self, boxes: list[BackfilledBox]) -> None:
+        """Keep backfilled boxes (frame, id, box) for stitching, beside the matched ones."""
         self._frames.append(np.array([b.frame_index for b in boxes], np.int64))
         self._ids.append(np.array([b.track_id for b in boxes], np.int64))
         self._boxes.append(np.array([b.box for b in boxes], np.float32).reshape(-1, 4))
-        self._end.extend(boxes)
 
     def stitch(self, config: TrackerConfig) -> StitchResult:
         """Decide the final ids (:func:`tracker.stitch.stitch` in the row frame).

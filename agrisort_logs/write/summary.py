@@ -63,9 +63,9 @@ class ProcessSummary:
     sensors: dict[str, Any] = field(default_factory=dict)
     detector: dict[str, Any] = field(default_factory=dict)
 
-    def to_json(self) -> str:
-        """The summary as indented JSON."""
-        return json.dumps(asdict(self), indent=2, sort_keys=False)
+    def to_json(self, indent: int | None = 2) -> str:
+        """The summary as JSON, indented by ``indent`` (None: on one line, as JSON lines need)."""
+        return json.dumps(asdict(self), indent=indent, sort_keys=False)
 
 
 def write_summary(path: Path, summary: ProcessSummary) -> None:
