@@ -9,6 +9,12 @@ frames; a track id that never matched is a false track. Then, per sequence:
 - missed: bunches that no track id belongs to (never counted);
 - and the identity ``track ids - GT bunches == splits + false - missed``.
 
+Where the sequence has the detections it was tracked on (det/det.txt), two more columns say what the
+detector left to count: bunches that no detection matched in any frame (never detected: no tracker
+can count them, so a sequence's count error cannot be above ``-never detected`` from them alone) and
+bunches matched by one detection only (detected once: counting them means confirming a track on one
+detection, which clutter also gives).
+
     python benchmarks/breakdown.py GT_FOLDER RESULTS_FOLDER   # one MOT results file per sequence
 """
 
@@ -44,6 +50,8 @@ class Breakdown:
     false_tracks: int = 0
     missed: int = 0
     missed_ids: list[int] = field(default_factory=list)
+    never_detected: int | None = None
+    detected_once: int | None = None
 
     @property
     def count_error(self) -> int:
@@ -73,9 +81,9 @@ def read_rows(path: Path, gt: bool) -> np.ndarray:
     return values[:, :6]
 
 
-def breakdown(name: str, gt: np.ndarray, result: np.ndarray) -> Breakdown:
-    """Match ``gt`` and ``result`` rows frame by frame and explain the count."""
-    pairs: Counter[tuple[int, int]] = Counter()  # (track id, gt id) -> matched frames
+def matched_pairs(gt: np.ndarray, result: np.ndarray) -> Counter[tuple[int, int]]:
+    """(result id, gt id) -> frames where they were matched one to one (Hungarian, IoU >= ``MIN_IOU``)."""
+    pairs: Counter[tuple[int, int]] = Counter()
     for f in np.unique(np.concatenate([gt[:, 0], result[:, 0]])):
         g, r = gt[gt[:, 0] == f], result[result[:, 0] == f]
         if not len(g) or not len(r):
@@ -85,6 +93,25 @@ def breakdown(name: str, gt: np.ndarray, result: np.ndarray) -> Breakdown:
         for a, b in zip(ri, gi, strict=True):
             if iou[a, b] >= MIN_IOU:
                 pairs[int(r[a, 1]), int(g[b, 1])] += 1
+    return pairs
+
+
+def detection_counts(gt: np.ndarray, detections: np.ndarray) -> Counter[int]:
+    """gt id -> frames in which a detection matched it (detections are rows like results; ids unused)."""
+    rows = detections.copy()
+    rows[:, 1] = np.arange(len(rows))  # every detection its own id, so that each matches on its own
+    out: Counter[int] = Counter()
+    for (_, g_id), n in matched_pairs(gt, rows).items():
+        out[g_id] += n
+    return out
+
+
+def breakdown(
+    name: str, gt: np.ndarray, result: np.ndarray, detections: np.ndarray | None = None
+) -> Breakdown:
+    """Match ``gt`` and ``result`` rows frame by frame and explain the count; with the ``detections``
+    the sequence was tracked on, also what the detector left to count."""
+    pairs = matched_pairs(gt, result)
     by_track: dict[int, Counter[int]] = defaultdict(Counter)
     for (t, g_id), n in pairs.items():
         by_track[t][g_id] = n
@@ -101,19 +128,38 @@ def breakdown(name: str, gt: np.ndarray, result: np.ndarray) -> Breakdown:
     out.splits = sum(n - 1 for n in owner.values())
     out.missed_ids = sorted(int(g_id) for g_id in np.unique(gt[:, 1]) if int(g_id) not in owner)
     out.missed = len(out.missed_ids)
+    if detections is not None:
+        seen = detection_counts(gt, detections)
+        ids = [int(g_id) for g_id in np.unique(gt[:, 1])]
+        out.never_detected = sum(1 for g_id in ids if not seen.get(g_id))
+        out.detected_once = sum(1 for g_id in ids if seen.get(g_id) == 1)
     return out
 
 
 def sequence_breakdown(sequence: Path, results: Path) -> Breakdown:
-    """The breakdown of one rendered sequence against its results file ``results``."""
+    """The breakdown of one rendered sequence against its results file ``results`` (and its det/det.txt,
+    where there is one)."""
+    det = sequence / "det" / "det.txt"
     return breakdown(
-        sequence.name, read_rows(sequence / "gt" / "gt.txt", gt=True), read_rows(results, gt=False)
+        sequence.name,
+        read_rows(sequence / "gt" / "gt.txt", gt=True),
+        read_rows(results, gt=False),
+        read_rows(det, gt=False) if det.is_file() else None,
     )
 
 
 def print_table(items: list[Breakdown], extra: dict[str, dict[str, str]] | None = None) -> None:
-    """Print the breakdowns as a markdown table; ``extra``: more columns, by heading, of cells by sequence."""
-    extra = extra or {}
+    """Print the breakdowns as a markdown table; ``extra``: more columns, by heading, of cells by sequence.
+
+    The detector's columns (never detected, detected once) are there when every item has them."""
+    extra = dict(extra or {})
+    if items and all(b.never_detected is not None for b in items):
+        extra = {
+            "never detected": {b.name: str(b.never_detected) for b in items}
+            | {"all": str(sum(b.never_detected or 0 for b in items))},
+            "detected once": {b.name: str(b.detected_once) for b in items}
+            | {"all": str(sum(b.detected_once or 0 for b in items))},
+        } | extra
     print(
         "| sequence | GT bunches | final ids | count error | splits | merges | false tracks | missed |"
         + "".join(f" {h} |" for h in extra)
@@ -135,6 +181,34 @@ def print_table(items: list[Breakdown], extra: dict[str, dict[str, str]] | None 
         f"{sum(b.false_tracks for b in items)} | {sum(b.missed for b in items)} |"
         + "".join(f" {c.get('all', '')} |" for c in extra.values())
     )
+
+
+def variety(photos: list[str]) -> str:
+    """A sequence's vine variety from its photographs' names (CFR_..., CSV_...), or "mixed"."""
+    kinds = {p.split("_", 1)[0] for p in photos}
+    return kinds.pop() if len(kinds) == 1 else "mixed"
+
+
+def print_by_variety(runs: dict[str, list[Breakdown]], varieties: dict[str, str]) -> None:
+    """One line per run and vine variety: the summed absolute count error and what it is made of.
+
+    ``runs``: breakdowns by run name; ``varieties``: sequence name -> variety (:func:`variety`)."""
+    print(
+        "| run | variety | sequences | GT bunches | summed abs count error | splits | false tracks | missed "
+        "| never detected | detected once |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for run, items in runs.items():
+        for kind in sorted({varieties.get(b.name, "mixed") for b in items}):
+            sel = [b for b in items if varieties.get(b.name, "mixed") == kind]
+            gt = sum(b.gt_bunches for b in sel)
+            err = sum(abs(b.count_error) for b in sel)
+            print(
+                f"| {run} | {kind} | {len(sel)} | {gt} | {err} ({100 * err / max(gt, 1):.1f}%) | "
+                f"{sum(b.splits for b in sel)} | {sum(b.false_tracks for b in sel)} | "
+                f"{sum(b.missed for b in sel)} | {sum(b.never_detected or 0 for b in sel)} | "
+                f"{sum(b.detected_once or 0 for b in sel)} |"
+            )
 
 
 def main() -> None:

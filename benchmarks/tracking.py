@@ -12,6 +12,7 @@ the camera-motion estimators' error against camera/homographies.txt.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shutil
@@ -40,7 +41,13 @@ from agrisort_logs.mot import (  # noqa: E402
     write_results,
 )
 from agrisort_logs.pipeline.sequence import backfill_rows, tracks_to_rows  # noqa: E402
-from benchmarks.breakdown import print_table, sequence_breakdown  # noqa: E402
+from benchmarks.breakdown import (  # noqa: E402
+    Breakdown,
+    print_by_variety,
+    print_table,
+    sequence_breakdown,
+    variety,
+)
 from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
 
 DEFAULT_CACHE = (
@@ -51,8 +58,6 @@ DEFAULT_CACHE = (
 def render(shared: Path, cache: Path, spec: Path | None = None) -> None:
     """Render ``spec`` (default: bench.json) into ``cache`` unless a complete rendering is there."""
     spec = spec or shared / "vinesim" / "bench.json"
-    import json
-
     names = [s["name"] for s in json.loads(spec.read_text())]
     if all((cache / n / "seqinfo.ini").is_file() for n in names):
         return
@@ -208,8 +213,8 @@ def main() -> None:
         "--spec",
         type=Path,
         default=None,
-        help="a vinesim spec to render instead of bench.json (benchmarks/xval.json: the cross-validation "
-        "rows, one vine variety each); give it its own --cache",
+        help="a vinesim spec to render instead of bench.json (benchmarks/xval.json or "
+        "benchmarks/xval_extra.json: cross-validation rows, one vine variety each); give it its own --cache",
     )
     ap.add_argument("--no-peers", action="store_true", help="run only AgriSORT")
     ap.add_argument(
@@ -291,10 +296,18 @@ def main() -> None:
         e = np.array(errs)
         print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
     drift = print_drift(infos, motions)
-    print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching)
+    default = print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching)
     oracle = "AgriSORT default, true motion (oracle)"
     print(f"\n{oracle}: the same count, the camera motion known exactly (drift 0)\n")
-    print_table([sequence_breakdown(i.path, results / slug(oracle) / f"{i.name}.txt") for i in infos])
+    exact = [sequence_breakdown(i.path, results / slug(oracle) / f"{i.name}.txt") for i in infos]
+    print_table(exact)
+    spec = json.loads((args.spec or args.shared / "vinesim" / "bench.json").read_text())
+    kinds = {s["name"]: variety(s.get("photos", [])) for s in spec}
+    print(
+        "\nThe count by vine variety (the cross-validation unit: a setting is chosen on one variety and "
+        "checked on the other)\n"
+    )
+    print_by_variety({"AgriSORT default": default, oracle: exact}, kinds)
 
 
 def row_frame_drift(estimated: list[np.ndarray], truth: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -317,9 +330,9 @@ def print_breakdown(
     results: Path,
     drift: dict[str, np.ndarray],
     stitching: dict[str, tuple[int, float]],
-) -> None:
+) -> list[Breakdown]:
     """The default preset's count explained per sequence (benchmarks/breakdown.py), with its drift and
-    the stitching pass's own time."""
+    the stitching pass's own time; returns the breakdowns."""
     items = [sequence_breakdown(i.path, results / f"{i.name}.txt") for i in infos]
     frames = {i.name: i.length for i in infos}
     before = {n: str(b) for n, (b, _) in stitching.items()}
@@ -343,6 +356,7 @@ def print_breakdown(
             "stitching us/frame": per_frame,
         },
     )
+    return items
 
 
 def print_drift(infos: list[SequenceInfo], motions: dict[str, list]) -> dict[str, np.ndarray]:
