@@ -15,6 +15,7 @@ from tracker.cmc import (
     LKEstimator,
     MotionEstimator,
     ORBEstimator,
+    RetryEstimator,
     make_estimator,
 )
 from tracker.config import PRESETS, TrackerConfig
@@ -38,6 +39,7 @@ __all__ = [
     "MotionEstimator",
     "MotionSource",
     "ORBEstimator",
+    "RetryEstimator",
     "RowFrame",
     "StitchResult",
     "Tracker",

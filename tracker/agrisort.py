@@ -48,7 +48,7 @@ class AgriSORT(Tracker):
         self.estimator = (
             estimator
             if estimator is not None
-            else make_estimator(self.config.cmc, self.config.cmc_work_width)
+            else make_estimator(self.config.cmc, self.config.cmc_work_width, self.config.cmc_retry)
         )
         self.motion_failures = 0
         self.reregistrations = 0

@@ -11,10 +11,20 @@ from numpy.typing import NDArray
 
 from tracker.errors import ConfigError, InputError
 
-__all__ = ["CameraMotion", "IdentityEstimator", "MotionEstimator", "check_frame"]
+__all__ = [
+    "FIRST_FRAME",
+    "OVEREXPOSED",
+    "CameraMotion",
+    "IdentityEstimator",
+    "MotionEstimator",
+    "check_frame",
+]
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
+
+FIRST_FRAME = "first frame"  # the reason of the estimate with no previous frame
+OVEREXPOSED = "over-exposed frame"  # the reason of the estimate on a frame too bright to match
 
 
 def check_frame(frame: object) -> None:
@@ -117,7 +127,7 @@ class MotionEstimator(ABC):
         """Estimate the motion from the previous frame to ``frame``.
 
         The first frame after construction or :meth:`reset` returns a failed estimate
-        with reason "first frame".
+        with reason ``FIRST_FRAME`` ("first frame").
         """
         gray = self.prepare(frame)
         return self._to_full(self._estimate_gray(gray))

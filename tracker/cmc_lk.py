@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.cmc_base import CameraMotion, MotionEstimator
+from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator
 from tracker.errors import ConfigError
 
 __all__ = ["LKEstimator"]
@@ -148,11 +148,11 @@ class LKEstimator(MotionEstimator):
         if prev is None or prev.shape != gray.shape:
             self._pts = None
             self._guess = None
-            return CameraMotion.identity("first frame")
+            return CameraMotion.identity(FIRST_FRAME)
         if cv2.mean(gray)[0] > self.overexposed:
             self._pts = None
             self._guess = None
-            return CameraMotion.identity("over-exposed frame")
+            return CameraMotion.identity(OVEREXPOSED)
         pts = self._pts
         if pts is None or self.refresh_below >= 1.0 or len(pts) < self.refresh_below * self.max_corners:
             pts = self._corners(prev)

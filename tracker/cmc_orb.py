@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.cmc_base import CameraMotion, MotionEstimator
+from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator
 
 __all__ = ["ORBEstimator"]
 
@@ -46,9 +46,9 @@ class ORBEstimator(MotionEstimator):
         pts = np.array([k.pt for k in kps], np.float32)
         self._prev = (pts, np.asarray(desc, np.uint8))
         if prev is None:
-            return CameraMotion.identity("first frame")
+            return CameraMotion.identity(FIRST_FRAME)
         if cv2.mean(gray)[0] > self.overexposed:
-            return CameraMotion.identity("over-exposed frame")
+            return CameraMotion.identity(OVEREXPOSED)
         prev_pts, prev_desc = prev
         if len(prev_desc) < 2 or len(desc) < 2:
             return CameraMotion.identity(f"too few corners ({min(len(prev_desc), len(desc))})")

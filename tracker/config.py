@@ -27,6 +27,8 @@ class TrackerConfig:
         cmc: Camera-motion method, one of ``tracker.cmc.CMC_METHODS``.
         cmc_work_width: Width the frame is resized to for camera-motion estimation.
         cmc_fallback: Motion used when the estimate fails: "identity" or "last" (the last good one).
+        cmc_retry: A second camera-motion method tried on the same two frames where ``cmc`` fails
+            ("none": no retry); the fallback is used only where both fail.
         min_score: Detections below this score are ignored.
         iou_threshold: Smallest IoU of a match in the first association pass.
         min_hits: Matched frames before a track is confirmed and gets an ID.
@@ -68,6 +70,7 @@ class TrackerConfig:
     cmc: str = "lk-affine"
     cmc_work_width: int = 640
     cmc_fallback: str = "last"
+    cmc_retry: str = "none"
     min_score: float = 0.0
     iou_threshold: float = 0.3
     min_hits: int = 3
@@ -99,6 +102,11 @@ class TrackerConfig:
         if self.cmc not in CMC_METHODS:
             raise ConfigError(
                 f"unknown camera-motion method {self.cmc!r}; choose one of {', '.join(CMC_METHODS)}"
+            )
+        if self.cmc_retry not in CMC_METHODS:
+            raise ConfigError(
+                f"unknown camera-motion retry method {self.cmc_retry!r}; "
+                f"choose one of {', '.join(CMC_METHODS)}"
             )
         if self.cmc_fallback not in ("identity", "last"):
             raise ConfigError(f"cmc_fallback must be 'identity' or 'last', got {self.cmc_fallback!r}")
@@ -148,6 +156,7 @@ class TrackerConfig:
                 end_confirm=True,
                 offline_stitch=True,
                 reregister=True,
+                cmc_retry="orb-affine",
             )
         else:
             raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
