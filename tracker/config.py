@@ -146,7 +146,7 @@ class TrackerConfig:
                 tentative_max_misses=10,
                 predict_size=True,
                 low_score_pass=True,
-                high_score=0.5,
+                high_score=0.45,
                 low_iou_threshold=0.3,
                 confirm_score=0.55,
                 instant_score=0.8,
