@@ -106,8 +106,12 @@ def _check_annotated(summary: ProcessSummary, folder: Path) -> dict[str, Any]:
 
 
 def test_backfilled_boxes_are_in_the_frames_they_belong_to(row_mcap: Path, tmp_path: Path) -> None:
-    """Default preset: tracks confirmed after a few frames, their earlier boxes drawn in those frames."""
-    summary, folder = _process(row_mcap, tmp_path / "out")
+    """Default preset: tracks confirmed after a few frames, their earlier boxes drawn in those frames.
+
+    World memory is off so that the row's U-turn leaves tracklets for stitching to join (with it, the
+    default re-finds those bunches online): the backfilled boxes must carry the final, stitched ids."""
+    no_memory = TrackerConfig.preset("default", world_memory=False)
+    summary, folder = _process(row_mcap, tmp_path / "out", no_memory)
     assert summary.cameras[0].merges  # stitched: final ids, the same in the table and the topics
     _check_annotated(summary, folder)
 

@@ -31,7 +31,9 @@ def _channel_ids(path: Path) -> tuple[set[int], list[int]]:
 
 def test_the_final_ids_are_everywhere(demo_seq: Path, tmp_path: Path) -> None:
     rec = sequence_to_recording(demo_seq, tmp_path / "row.mcap", detections_latency_ns=20_000_000).path
-    summary = process_recording(rec, tmp_path / "out")
+    # world memory off: the U-turn leaves tracklets for stitching to join (the default re-finds them online)
+    options = ProcessOptions(config=TrackerConfig.preset("default", world_memory=False))
+    summary = process_recording(rec, tmp_path / "out", options)
     cam = summary.cameras[0]
     assert cam.tracks == cam.tracks_before_stitching - len(cam.merges) and cam.merges  # the U-turn: merges
     assert all(m["gap_frames"] > 0 and 0 <= m["distance"] < 1 for m in cam.merges)
