@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -71,11 +72,13 @@ def print_error(err: BaseException | str) -> None:
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other error of the tool.
 
-    Its ``--help`` ends with the exit codes (:data:`EXIT_CODES` unless an ``epilog`` is given).
+    Its ``--help`` ends with the exit codes (:data:`EXIT_CODES` unless an ``epilog`` is given), wrapped
+    at 80 columns already, so that a ``RawDescriptionHelpFormatter`` (which keeps line breaks as they
+    are) shows them as readably as the default formatter (which wraps again).
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("epilog", EXIT_CODES)
+        kwargs.setdefault("epilog", textwrap.fill(EXIT_CODES, 80))
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-import textwrap
 from typing import Any
-
-from agrisort_logs.cli.common import EXIT_CODES
 
 __all__ = ["SHELLS", "register", "run", "shell_code"]
 
@@ -31,7 +28,6 @@ def register(sub: Any) -> None:
         help='print the shell code of tab completion: eval "$(agrisort-logs completion bash)"',
         description=_HOW,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=textwrap.fill(EXIT_CODES, 80),  # the raw formatter does not wrap it
     )
     c.add_argument("shell", choices=SHELLS, metavar="SHELL", help="bash, zsh or fish")
     c.set_defaults(run=run)

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import textwrap
 from pathlib import Path
 from typing import Any
 
-from agrisort_logs.cli.common import EXIT_CODES
 from agrisort_logs.errors import UsageError
 
 __all__ = ["register", "run"]
@@ -39,7 +37,6 @@ def register(sub: Any) -> None:
         help="convert recordings (ROS 1 <-> ROS 2), footage into recordings, tracks into MOT files or an MP4",
         description=_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=textwrap.fill(EXIT_CODES, 80),  # the raw formatter does not wrap it
     )
     c.add_argument("src", type=Path, metavar="SRC", help="the input (only ever read)")
     c.add_argument(
