@@ -51,8 +51,7 @@ class RetryEstimator(MotionEstimator):
         if motion.ok or prev is None or motion.reason in (FIRST_FRAME, OVEREXPOSED):
             return motion
         self.retries += 1
-        self.secondary.reset()
-        self.secondary._estimate_gray(prev)
+        self.secondary._estimate_gray(prev)  # the secondary is always fresh here (reset below)
         second = self.secondary._estimate_gray(gray)
         self.secondary.reset()  # it holds this frame's features; it starts afresh on its next retry
         if not second.ok:
