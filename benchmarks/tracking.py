@@ -213,8 +213,8 @@ def main() -> None:
         "--spec",
         type=Path,
         default=None,
-        help="a vinesim spec to render instead of bench.json (benchmarks/xval.json or "
-        "benchmarks/xval_extra.json: cross-validation rows, one vine variety each); give it its own --cache",
+        help="a vinesim spec to render instead of bench.json (benchmarks/xval.json, xval_extra.json or "
+        "xval_fresh.json: cross-validation rows, one vine variety each); give it its own --cache",
     )
     ap.add_argument("--no-peers", action="store_true", help="run only AgriSORT")
     ap.add_argument(
