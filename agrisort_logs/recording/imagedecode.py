@@ -144,23 +144,36 @@ class _StderrCapture:
             self._pid, self._read = os.getpid(), 0
         return self._sink.fileno()
 
-    def _new_output(self, sink: int) -> bytes:
-        """What was written to the file since the last call."""
+    def _new_output(self, sink: int, final: bool = False) -> bytes:
+        r"""What was written to the file since the last call, in whole lines.
+
+        Another thread's write that began while fd 2 pointed here may still be landing (a write that
+        crosses a page boundary lands a page at a time): a last line without its end (``\n`` or ``\r``)
+        is left in the file for the next call, unless it is a whole decoder line or ``final``.
+        """
         size = os.fstat(sink).st_size
         if size <= self._read:
             return b""
         chunks = []
+        start = self._read
         while self._read < size:
             chunk = os.pread(sink, size - self._read, self._read)
             if not chunk:
                 break
             chunks.append(chunk)
             self._read += len(chunk)
-        if self._read > _SINK_LIMIT:
+        data = b"".join(chunks)
+        if not final:
+            cut = max(data.rfind(b"\n"), data.rfind(b"\r")) + 1
+            tail = data[cut:]
+            if tail and not _DECODER_LINE.fullmatch(tail):
+                data = data[:cut]
+                self._read = start + cut
+        if self._read > _SINK_LIMIT and self._read == size:
             os.ftruncate(sink, 0)
             os.lseek(sink, 0, os.SEEK_SET)
             self._read = 0
-        return b"".join(chunks)
+        return data
 
     def imdecode(self, arr: NDArray[np.uint8], flag: int) -> tuple[NDArray[Any] | None, str]:
         """``cv2.imdecode`` with stderr captured: the image (None if it fails) and libjpeg's complaint."""
@@ -192,7 +205,7 @@ class _StderrCapture:
         with self._lock:
             if self._sink is None or self._pid != os.getpid():
                 return
-            text = self._new_output(self._sink.fileno())
+            text = self._new_output(self._sink.fileno(), final=True)
         if text:
             _write_stderr(_DECODER_LINE.sub(b"", text))
 

@@ -31,6 +31,7 @@ from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.recording.imagedecode import (
+    _StderrCapture,
     compressed_size,
     decode_image,
     flush_stderr,
@@ -418,6 +419,32 @@ def test_decoding_on_threads_while_another_writes_to_stderr(
     flush_stderr()  # what the writer wrote just as the last decode gave fd 2 back
     err = capfd.readouterr().err
     assert sorted(err.splitlines(keepends=True)) == sorted(written)
+
+
+@pytest.mark.parametrize(
+    ("writes", "expected"),
+    [
+        pytest.param([b"line 1\nline 2 par"], [b"line 1\n"], id="a-line-still-landing-waits"),
+        pytest.param([b"line 1\nline 2 par", b"tial\n"], [b"line 1\n", b"line 2 partial\n"], id="then-whole"),
+        pytest.param([b"\r 50%|#####"], [b"\r"], id="a-bar-waits-for-its-next-return"),
+        pytest.param([b" 40%\r 50%"], [b" 40%\r"], id="a-bar-up-to-its-last-return"),
+        pytest.param(
+            [b"Premature end of JPEG file"], [b"Premature end of JPEG file"], id="a-decoder-line-is-whole"
+        ),
+    ],
+)
+def test_the_capture_passes_on_whole_lines(writes: list[bytes], expected: list[bytes]) -> None:
+    """Another thread's write into the capture file can still be landing when it is read (a page at a
+    time): what is read is cut after the last line's end, and the rest waits for the next read."""
+    capture = _StderrCapture()
+    sink = capture._sink_fd()
+    got = []
+    for w in writes:
+        os.write(sink, w)
+        got.append(capture._new_output(sink))
+    assert got == expected
+    rest = b"".join(writes)[sum(len(g) for g in got) :]
+    assert capture._new_output(sink, final=True) == rest  # the end of a run passes on what is left
 
 
 def test_process_skips_and_counts_corrupt_jpegs_and_prints_no_decoder_line(
