@@ -2,24 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-REPO = Path(__file__).resolve().parents[2]
+from benchmark_modules import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def bd():
-    path = REPO / "benchmarks" / "breakdown.py"
-    spec = importlib.util.spec_from_file_location("benchmarks_breakdown", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("breakdown")
 
 
 def rows(*boxes: tuple[int, int, float, float]) -> np.ndarray:

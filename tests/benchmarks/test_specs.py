@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+from benchmark_modules import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED = REPO.parent / "shared"
@@ -27,11 +28,9 @@ def test_the_specs_are_there() -> None:
 
 @pytest.mark.parametrize("spec", SPECS, ids=[p.name for p in SPECS])
 def test_each_row_is_one_variety_and_both_are_there(spec: Path) -> None:
-    varieties = []
-    for row in _rows(spec):
-        kinds = {p.split("_", 1)[0] for p in row["photos"]}
-        assert len(kinds) == 1, f"{row['name']}: photographs of {sorted(kinds)}"
-        varieties.append(kinds.pop())
+    variety = load_benchmark("breakdown").variety  # the benchmark's own, by which it sums the count
+    varieties = [variety(row["photos"]) for row in _rows(spec)]
+    assert "mixed" not in varieties, [r["name"] for r in _rows(spec) if variety(r["photos"]) == "mixed"]
     assert set(varieties) == {"CFR", "CSV"}
 
 
