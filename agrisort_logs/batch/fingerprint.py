@@ -87,10 +87,18 @@ def _plain(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class Fingerprint:
-    """A recording's input hash and the settings hash it was (or is to be) processed with."""
+    """A recording's input hash and the settings hash it was (or is to be) processed with.
+
+    Attributes:
+        input: The hash of the recording's files (their sizes, times and sampled bytes).
+        settings: The hash of the settings that change the outputs, and of the software version.
+        input_bytes: The recording's size (all its files): the batch starts the largest first. Not
+            part of the comparison (``input`` covers the sizes).
+    """
 
     input: str
     settings: str
+    input_bytes: int = 0
 
     def as_dict(self) -> dict[str, str]:
         """The fingerprint as JSON values."""
@@ -111,9 +119,11 @@ def fingerprint(path: Path, options: ProcessOptions) -> Fingerprint:
     """The fingerprint of processing ``path`` with ``options`` with this software version."""
     settings = {k: _plain(getattr(options, k)) for k in sorted(asdict(options)) if k not in _NOT_OUTPUTS}
     settings["software_version"] = __version__
+    parts = _input_parts(path)
     return Fingerprint(
-        input=_sha(json.dumps(_input_parts(path), sort_keys=True).encode()),
+        input=_sha(json.dumps(parts, sort_keys=True).encode()),
         settings=_sha(json.dumps(settings, sort_keys=True, default=str).encode()),
+        input_bytes=sum(int(p.get("size", 0)) for p in parts.values()),
     )
 
 

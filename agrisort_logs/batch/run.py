@@ -194,7 +194,9 @@ def run_batch(
     if not out.is_dir():
         raise BatchInputError(f"--out {out}: not a folder")
     plan = plan_batch(items, process, opts)
-    todo = plan.todo
+    # the largest recordings first (stable: same sizes keep the batch's order), so that the last ones to
+    # run are short and the workers finish close together (longest-processing-time-first scheduling)
+    todo = sorted(plan.todo, key=lambda s: -s.fingerprint.input_bytes)
     report = BatchReport(out, _settings(process, opts))
     for spec in plan.specs:
         entry = report.add(spec.name, str(spec.path))

@@ -50,7 +50,7 @@ EXIT_CODES_INPUTS = (
 """The ``--help`` epilog of a command that goes on past a failed input (process, batch, track)."""
 EXIT_CODES_MAIN = (
     "exit codes: 0 done, 1 some inputs failed (process, batch, track: the others were done), "
-    f"{_STOPPED}. Tab completion: eval \"$(agrisort-logs completion bash)\" (or zsh; fish: "
+    f'{_STOPPED}. Tab completion: eval "$(agrisort-logs completion bash)" (or zsh; fish: '
     "agrisort-logs completion fish | source)."
 )
 """The ``--help`` epilog of ``agrisort-logs`` itself."""

@@ -101,6 +101,27 @@ def test_a_second_run_skips_what_is_done_and_force_redoes_it(
     assert batch_json(out)["recordings"][0]["redo_reason"] == "--force"
 
 
+def test_the_largest_recordings_run_first_and_batch_json_keeps_the_given_order(
+    demo_seq: Path, tmp_path: Path
+) -> None:
+    from converters.recording import sequence_to_recording
+
+    recs = tmp_path / "recs"
+    recs.mkdir()
+    frames = {"p": 12, "q": 40, "r": 24}  # named against their sizes: p smallest, q largest
+    for name, n in frames.items():
+        sequence_to_recording(demo_seq, recs / f"{name}.mcap", max_frames=n)
+    out = tmp_path / "out"
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = run_cli(["batch", str(recs), "--out", str(out), "--workers", "1", "--no-progress"])
+    assert rc == 0
+    # one worker runs them one at a time in the order they were started: largest first
+    installed_at = {n: (out / n / "summary.json").stat().st_mtime_ns for n in frames}
+    assert sorted(frames, key=installed_at.__getitem__) == ["q", "r", "p"]
+    assert [e["name"] for e in batch_json(out)["recordings"]] == ["p", "q", "r"]
+    assert [e["frames"] for e in batch_json(out)["recordings"]] == [12, 40, 24]
+
+
 def test_a_changed_recording_or_setting_is_done_again(demo_seq: Path, tmp_path: Path) -> None:
     from converters.recording import sequence_to_recording
 
