@@ -96,6 +96,17 @@ def encode_annotations(
     coast_arr = as_vector(coasting, n, "coasting", np.bool_)
     as_vector(scores, n, "scores", np.float64)
 
+    # one frame's annotations share their stamp, and tracks of one colour their colour messages
+    stamp = time_message(store, stamp_ns)
+    colours: dict[tuple[tuple[float, float, float], float], Any] = {}
+
+    def colour(rgb: tuple[float, float, float], alpha: float) -> Any:
+        key = (rgb, alpha)
+        if key not in colours:
+            colours[key] = _color(store, rgb, alpha)
+        return colours[key]
+
+    text_color = colour((_TEXT_RGBA[0], _TEXT_RGBA[1], _TEXT_RGBA[2]), _TEXT_RGBA[3])
     points: list[Any] = []
     labels: list[Any] = []
     for (x1, y1, x2, y2), track_id, is_coasting in zip(
@@ -109,12 +120,12 @@ def encode_annotations(
             new_message(
                 store,
                 "foxglove_msgs/msg/PointsAnnotation",
-                timestamp=time_message(store, stamp_ns),
+                timestamp=stamp,
                 type=POINTS_LINE_LOOP,
                 points=corners,
-                outline_color=_color(store, rgb, outline_alpha),
+                outline_color=colour(rgb, outline_alpha),
                 outline_colors=[],
-                fill_color=_color(store, rgb, 0.0 if is_coasting else _FILL_ALPHA_ACTIVE),
+                fill_color=colour(rgb, 0.0 if is_coasting else _FILL_ALPHA_ACTIVE),
                 thickness=_THICKNESS_COASTING if is_coasting else _THICKNESS_ACTIVE,
             )
         )
@@ -122,24 +133,15 @@ def encode_annotations(
             new_message(
                 store,
                 "foxglove_msgs/msg/TextAnnotation",
-                timestamp=time_message(store, stamp_ns),
+                timestamp=stamp,
                 position=new_message(store, "foxglove_msgs/msg/Point2", x=x1, y=y1),
                 text=f"#{track_id} (coasting)" if is_coasting else f"#{track_id}",
                 font_size=_FONT_SIZE,
-                text_color=new_message(
-                    store,
-                    "foxglove_msgs/msg/Color",
-                    r=_TEXT_RGBA[0],
-                    g=_TEXT_RGBA[1],
-                    b=_TEXT_RGBA[2],
-                    a=_TEXT_RGBA[3],
-                ),
-                background_color=_color(
-                    store, rgb, _BACKGROUND_ALPHA_COASTING if is_coasting else _BACKGROUND_ALPHA_ACTIVE
+                text_color=text_color,
+                background_color=colour(
+                    rgb, _BACKGROUND_ALPHA_COASTING if is_coasting else _BACKGROUND_ALPHA_ACTIVE
                 ),
             )
         )
-    if n == 0:
-        time_message(store, stamp_ns)  # validate the stamp even when there is nothing to draw
     message = new_message(store, ANNOTATIONS_TYPE, circles=[], points=points, texts=labels)
     return serialize(store, message, ANNOTATIONS_TYPE, ros_version)

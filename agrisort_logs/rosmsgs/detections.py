@@ -110,8 +110,11 @@ def encode_detections(
     detections: list[Any] = []
     centred = xyxy_to_cxcywh(arr).tolist()
     rows = zip(centred, score_arr.tolist(), track_ids, classes, strict=True)
+    # what every detection of one message has alike is built once and shared (the same bytes)
+    header = _header(store, ros_version, stamp_ns, frame_id)
+    pose = _identity_pose(store)
+    source_img = _empty_image(store, header) if ros_version == 1 else None
     for (cx, cy, w, h), score, track_id, class_id in rows:
-        header = _header(store, ros_version, stamp_ns, frame_id)
         if ros_version == 2:
             center = new_message(
                 store,
@@ -126,7 +129,7 @@ def encode_detections(
                 store,
                 "vision_msgs/msg/ObjectHypothesisWithPose",
                 hypothesis=hypothesis,
-                pose=_identity_pose(store),
+                pose=pose,
             )
             extra: dict[str, Any] = {"id": track_id}
         else:
@@ -140,18 +143,16 @@ def encode_detections(
                 "vision_msgs/msg/ObjectHypothesisWithPose",
                 id=numeric,
                 score=score,
-                pose=_identity_pose(store),
+                pose=pose,
             )
-            extra = {"source_img": _empty_image(store, _header(store, ros_version, stamp_ns, frame_id))}
+            extra = {"source_img": source_img}
         bbox = new_message(store, "vision_msgs/msg/BoundingBox2D", center=center, size_x=w, size_y=h)
         detections.append(
             new_message(
                 store, "vision_msgs/msg/Detection2D", header=header, results=[result], bbox=bbox, **extra
             )
         )
-    message = new_message(
-        store, DETECTIONS_TYPE, header=_header(store, ros_version, stamp_ns, frame_id), detections=detections
-    )
+    message = new_message(store, DETECTIONS_TYPE, header=header, detections=detections)
     return serialize(store, message, DETECTIONS_TYPE, ros_version)
 
 
