@@ -28,6 +28,8 @@ from batch.kit import (
     wait_for,
 )
 
+from converters.recording import sequence_to_recording
+
 
 @pytest.fixture(scope="module")
 def first(recs: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, dict[str, Any]]:
@@ -104,8 +106,6 @@ def test_a_second_run_skips_what_is_done_and_force_redoes_it(
 def test_the_largest_recordings_run_first_and_batch_json_keeps_the_given_order(
     demo_seq: Path, tmp_path: Path
 ) -> None:
-    from converters.recording import sequence_to_recording
-
     recs = tmp_path / "recs"
     recs.mkdir()
     frames = {"p": 12, "q": 40, "r": 24}  # named against their sizes: p smallest, q largest
