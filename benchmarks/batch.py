@@ -1,6 +1,7 @@
 """Batch benchmark: 8 recordings of 1280x720 JPEG frames on 1 and 2 local workers and a 2-CPU Ray cluster.
 
-    python benchmarks/batch.py [--recordings 8] [--frames 250] [--cache DIR] [--shared DIR] [--json FILE]
+    python benchmarks/batch.py [--recordings 8] [--frames 250] [--rounds 1] [--no-ray] [--cache DIR]
+                               [--shared DIR] [--json FILE]
 
 Renders vinesim's bench.json (once, with the tracking benchmark's helpers), chains its sequences and cuts
 them into ``--recordings`` slices of ``--frames`` frames, each converted (once, cached under
@@ -20,7 +21,9 @@ output folder, with the default process options, and reports:
 * peak memory per worker: the largest VmHWM of the worker processes.
 
 Prints a markdown table and, with ``--json``, writes every result to a file. Nothing goes into the
-repository.
+repository. ``--rounds N`` runs the cases N times in turn (1, 2, Ray; 1, 2, Ray; ...), each speed-up over
+the one worker of its own round, and adds the medians: on a machine whose speed wanders between minutes,
+the runs closest in time are the ones to compare.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -42,6 +46,7 @@ sys.path.insert(0, str(REPO))
 CACHE_ROOT = Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs"))
 DEFAULT_CACHE = CACHE_ROOT / "batch-bench"
 DET_LATENCY_MS = 50
+MEDIAN_KEYS = ("speed_up", "frames_per_s", "frames_per_s_per_core", "frames_per_cpu_s")
 
 
 def _slices(bench: Path, dest: Path, n_recs: int, frames: int) -> list[Path]:
@@ -147,10 +152,15 @@ def main() -> None:
     ap.add_argument("--recordings", type=int, default=8, help="recordings in the batch (8)")
     ap.add_argument("--frames", type=int, default=250, help="frames per recording (250)")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray case")
+    ap.add_argument(
+        "--rounds", type=int, default=1, help="run the cases this many times in turn, and add medians (1)"
+    )
     ap.add_argument("--json", type=Path, help="also write every result to this file")
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"(default {DEFAULT_CACHE})")
     ap.add_argument("--shared", type=Path, default=REPO.parent / "shared", help="the folder with vinesim/")
     args = ap.parse_args()
+    if args.rounds < 1:
+        ap.error("--rounds must be at least 1")
 
     from benchmarks.tracking import DEFAULT_CACHE as BENCH
     from benchmarks.tracking import render
@@ -161,28 +171,49 @@ def main() -> None:
     cases = [("local", 1), ("local", 2)] + ([] if args.no_ray else [("ray", 2)])
     results = []
     with tempfile.TemporaryDirectory(prefix="bb", dir="/tmp") as tmp:
-        for engine, workers in cases:
-            print(f"running {engine} x{workers} ...", file=sys.stderr, flush=True)
-            results.append(_case(engine, workers, recs, Path(tmp) / f"out-{engine}-{workers}", Path(tmp)))
-    base = results[0]["wall_s"]
+        for round_ in range(1, args.rounds + 1):
+            for engine, workers in cases:
+                print(f"round {round_}: running {engine} x{workers} ...", file=sys.stderr, flush=True)
+                out = Path(tmp) / f"out-{engine}-{workers}"
+                result = _case(engine, workers, recs, out, Path(tmp))
+                results.append({"round": round_, **result})
+    for r in results:  # over the one worker of the same round: the runs closest in time
+        base = next(
+            b for b in results if b["round"] == r["round"] and (b["engine"], b["workers"]) == ("local", 1)
+        )
+        r["speed_up"] = base["wall_s"] / r["wall_s"]
     print(
         f"\nBatch of {args.recordings} recordings x {args.frames} frames, 1280x720 JPEG (vinesim bench.json "
         f"slices), default options; {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}\n"
     )
+    rounds = args.rounds > 1
     print(
-        "| engine | workers | frames | wall s | engine start s | speed-up | frames/s | frames/s per core "
+        ("| round " if rounds else "")
+        + "| engine | workers | frames | wall s | engine start s | speed-up | frames/s | frames/s per core "
         "| frames per CPU-s | overhead s/task (mean, max) | peak RSS per worker MB |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---" * (12 if rounds else 11) + "|")
     for r in results:
         print(
-            f"| {r['engine']} | {r['workers']} | {r['frames']} | {r['wall_s']:.1f} "
+            (f"| {r['round']} " if rounds else "")
+            + f"| {r['engine']} | {r['workers']} | {r['frames']} | {r['wall_s']:.1f} "
             f"| {r['engine_start_s']:.1f} "
-            f"| {base / r['wall_s']:.2f}x | {r['frames_per_s']:.0f} | {r['frames_per_s_per_core']:.0f} "
+            f"| {r['speed_up']:.2f}x | {r['frames_per_s']:.0f} | {r['frames_per_s_per_core']:.0f} "
             f"| {r['frames_per_cpu_s']:.0f} "
             f"| {r['overhead_s_mean']:.2f}, {r['overhead_s_max']:.2f} | {r['peak_rss_mb_per_worker']:.0f} |"
         )
+    if rounds:
+        print(f"\nMedians over the {args.rounds} rounds (each speed-up over its own round's one worker)\n")
+        print("| engine | workers | speed-up | frames/s | frames/s per core | frames per CPU-s |")
+        print("|---|---|---|---|---|---|")
+        for engine, workers in cases:
+            sel = [r for r in results if r["engine"] == engine and r["workers"] == workers]
+            med = {k: statistics.median(r[k] for r in sel) for k in MEDIAN_KEYS}
+            print(
+                f"| {engine} | {workers} | {med['speed_up']:.2f}x | {med['frames_per_s']:.0f} "
+                f"| {med['frames_per_s_per_core']:.0f} | {med['frames_per_cpu_s']:.0f} |"
+            )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
 
