@@ -8,9 +8,9 @@ specs, ``benchmarks/xval*.json``, each with its own cache folder), rendered as `
 every variant (always led by the unchanged defaults) is the default preset with some tracker options
 changed. The forward pass of a sequence (rows and camera motions) depends only on the options that are not
 stitching's own; it is cached under ``CACHE/variants/<hash>/<sequence>.npz``, the hash taken over those
-options and the tracker's source, so a variant that only changes ``stitch_distance`` or
-``stitch_size_ratio`` re-uses it and runs in seconds. Then it is stitched (where ``offline_stitch`` is
-on) and explained as ``tracking.py`` explains the count.
+options and the source of the tracker and of the code that feeds it (:data:`FORWARD_CODE`), so a
+variant that only changes ``stitch_distance`` or ``stitch_size_ratio`` re-uses it and runs in seconds.
+Then it is stitched (where ``offline_stitch`` is on) and explained as ``tracking.py`` explains the count.
 
 Prints one markdown line per variant: per spec and variety, the summed absolute count error / (splits +
 false tracks + missed bunches). Nothing goes into the repository.
@@ -39,6 +39,9 @@ from tracker import ConfigError, TrackerConfig  # noqa: E402
 
 STITCH_ONLY = ("offline_stitch", "stitch_distance", "stitch_size_ratio")
 """Options that only the offline pass reads: changing them re-uses a cached forward pass."""
+
+FORWARD_CODE = (REPO / "agrisort_logs" / "mot.py", REPO / "agrisort_logs" / "pipeline" / "sequence.py")
+"""Besides ``tracker/``, the modules a forward pass runs (:func:`track_sequence` and the MOT readers)."""
 
 _TYPES = {"bool": bool, "int": int, "float": float, "str": str}
 
@@ -74,10 +77,11 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def forward_key(config: TrackerConfig) -> str:
-    """The hash of what a forward pass depends on: every option but stitching's, and the tracker's code."""
+    """The hash of what a forward pass depends on: every option but stitching's, and the code it runs."""
     options = {k: v for k, v in asdict(config).items() if k not in STITCH_ONLY and k != "fps"}
     h = hashlib.sha256(json.dumps(options, sort_keys=True).encode())
-    for src in sorted((REPO / "tracker").glob("*.py")):
+    # the tracker, and the code that reads a sequence's frames and detections and feeds them to it
+    for src in [*sorted((REPO / "tracker").glob("*.py")), *FORWARD_CODE]:
         h.update(src.read_bytes())
     return h.hexdigest()[:16]
 
