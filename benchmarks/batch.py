@@ -1,7 +1,7 @@
 """Batch benchmark: 8 recordings of 1280x720 JPEG frames on 1 and 2 local workers and a 2-CPU Ray cluster.
 
-    python benchmarks/batch.py [--recordings 8] [--frames 250] [--rounds 1] [--no-ray] [--cache DIR]
-                               [--shared DIR] [--json FILE]
+    python benchmarks/batch.py [--recordings 8] [--frames 250] [--rounds 1] [--no-ray] [--no-floor]
+                               [--cache DIR] [--shared DIR] [--json FILE]
 
 Renders vinesim's bench.json (once, with the tracking benchmark's helpers), chains its sequences and cuts
 them into ``--recordings`` slices of ``--frames`` frames, each converted (once, cached under
@@ -13,12 +13,20 @@ output folder, with the default process options, and reports:
 * wall time, from starting the engine (worker processes, or the Ray cluster) to the merged tables;
 * the engine's start alone (the Ray cluster's, or nothing for the local pool, whose workers start with
   their first task);
-* speed-up over 1 local worker; frames per second in all, and per core (per worker); frames per CPU
-  second of the workers (their user + system time on the tasks: what other load on the machine
-  changes least);
+* speed-up over 1 local worker (a floor peer's: over its own 1 worker); frames per second in all, and
+  per core (per worker); frames per CPU second of the workers (their user + system time on the tasks:
+  what other load on the machine changes least);
 * per-task overhead: each task's round trip in the driver minus the time its worker spent on it (the
   first task of each worker pays the worker's start and imports), mean and largest;
 * peak memory per worker: the largest VmHWM of the worker processes.
+
+Two peers run on the same recordings, on 1 and 2 plain worker processes (one OpenCV thread each): the
+floors of any engine on this machine. ``floor: read + decode`` reads each recording's image messages,
+deserialises them and decodes them as ``process`` does (grey, at the reduced JPEG scale); ``floor: +
+camera motion`` also estimates the camera motion with the default preset's estimator (Lucas-Kanade,
+with the ORB retry), the part of the tracker that the algorithm cannot do without. What ``process``
+does beyond them (the detections, the tracker's bookkeeping, the annotated recording, the tables) is
+the difference. ``--no-floor`` skips them.
 
 Prints a markdown table and, with ``--json``, writes every result to a file. Nothing goes into the
 repository. ``--rounds N`` runs the cases N times in turn (1, 2, Ray; 1, 2, Ray; ...), each speed-up over
@@ -47,6 +55,8 @@ CACHE_ROOT = Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agr
 DEFAULT_CACHE = CACHE_ROOT / "batch-bench"
 DET_LATENCY_MS = 50
 MEDIAN_KEYS = ("speed_up", "frames_per_s", "frames_per_s_per_core", "frames_per_cpu_s")
+FLOORS = {"floor-decode": "floor: read + decode", "floor-motion": "floor: + camera motion"}
+"""The peer cases: what each does is in the module's docstring."""
 
 
 def _slices(bench: Path, dest: Path, n_recs: int, frames: int) -> list[Path]:
@@ -147,11 +157,80 @@ def _case(engine: str, workers: int, recs: list[Path], out: Path, temp: Path) ->
     }
 
 
+def _floor_task(path: str, motion: bool) -> dict[str, Any]:
+    """One recording's images read, decoded as ``process`` decodes them and (``motion``) registered."""
+    import cv2
+
+    from agrisort_logs.batch.task import peak_rss_mb
+    from agrisort_logs.pipeline.decode import decode_for_tracking
+    from agrisort_logs.recording import MessageDecoder, image_message, open_recording
+    from agrisort_logs.recording.images import IMAGE_TYPES
+    from agrisort_logs.rosmsgs import make_typestore
+    from tracker import TrackerConfig
+    from tracker.cmc import make_estimator
+
+    cv2.setNumThreads(1)
+    config = TrackerConfig.preset("default")
+    estimator = make_estimator(config.cmc, config.cmc_work_width, config.cmc_retry)
+    t0, c0 = time.perf_counter(), time.process_time()
+    rec = open_recording(path)
+    frames = 0
+    try:
+        decoder = MessageDecoder(rec.ros_version, make_typestore(rec.ros_version))
+        topics = {i: t for i, t in rec.topics.items() if t.msgtype in IMAGE_TYPES}
+        for raw in rec.messages(set(topics)):
+            topic = topics[raw.topic_id]
+            img = image_message(topic.msgtype, decoder.decode(topic, raw.data), encoding=topic.encoding)
+            frame = decode_for_tracking(img, config.cmc_work_width)
+            if motion:
+                estimator.estimate(frame.image)
+            frames += 1
+    finally:
+        rec.close()
+    return {
+        "frames": frames,
+        "task_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+        "pid": os.getpid(),
+        "peak_rss_mb": peak_rss_mb(),
+    }
+
+
+def _floor_case(kind: str, workers: int, recs: list[Path]) -> dict[str, Any]:
+    """A peer: every recording through :func:`_floor_task` on ``workers`` fresh processes."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_floor_task, str(r), kind == "floor-motion") for r in recs]
+        done = [f.result() for f in futures]
+    wall = time.perf_counter() - t0
+    frames = sum(d["frames"] for d in done)
+    return {
+        "engine": kind,
+        "workers": workers,
+        "recordings": len(done),
+        "frames": frames,
+        "wall_s": wall,
+        "engine_start_s": 0.0,
+        "frames_per_s": frames / wall,
+        "frames_per_s_per_core": frames / wall / workers,
+        "task_s_mean": sum(d["task_s"] for d in done) / len(done),
+        "frames_per_cpu_s": frames / sum(d["cpu_s"] for d in done),
+        "overhead_s_mean": float("nan"),
+        "overhead_s_max": float("nan"),
+        "peak_rss_mb_per_worker": max(d["peak_rss_mb"] for d in done),
+        "worker_pids": sorted({d["pid"] for d in done}),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--recordings", type=int, default=8, help="recordings in the batch (8)")
     ap.add_argument("--frames", type=int, default=250, help="frames per recording (250)")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray case")
+    ap.add_argument("--no-floor", action="store_true", help="skip the two floor peers")
     ap.add_argument(
         "--rounds", type=int, default=1, help="run the cases this many times in turn, and add medians (1)"
     )
@@ -169,18 +248,23 @@ def main() -> None:
     args.cache.mkdir(parents=True, exist_ok=True)
     recs = _recordings(_slices(BENCH, args.cache, args.recordings, args.frames), args.cache)
     cases = [("local", 1), ("local", 2)] + ([] if args.no_ray else [("ray", 2)])
+    if not args.no_floor:
+        cases += [(kind, n) for kind in FLOORS for n in (1, 2)]
     results = []
     with tempfile.TemporaryDirectory(prefix="bb", dir="/tmp") as tmp:
         for round_ in range(1, args.rounds + 1):
             for engine, workers in cases:
                 print(f"round {round_}: running {engine} x{workers} ...", file=sys.stderr, flush=True)
                 out = Path(tmp) / f"out-{engine}-{workers}"
-                result = _case(engine, workers, recs, out, Path(tmp))
+                result = (
+                    _floor_case(engine, workers, recs)
+                    if engine in FLOORS
+                    else _case(engine, workers, recs, out, Path(tmp))
+                )
                 results.append({"round": round_, **result})
     for r in results:  # over the one worker of the same round: the runs closest in time
-        base = next(
-            b for b in results if b["round"] == r["round"] and (b["engine"], b["workers"]) == ("local", 1)
-        )
+        one = (r["engine"], 1) if r["engine"] in FLOORS else ("local", 1)  # a floor: over its own 1
+        base = next(b for b in results if b["round"] == r["round"] and (b["engine"], b["workers"]) == one)
         r["speed_up"] = base["wall_s"] / r["wall_s"]
     print(
         f"\nBatch of {args.recordings} recordings x {args.frames} frames, 1280x720 JPEG (vinesim bench.json "
@@ -197,11 +281,12 @@ def main() -> None:
     for r in results:
         print(
             (f"| {r['round']} " if rounds else "")
-            + f"| {r['engine']} | {r['workers']} | {r['frames']} | {r['wall_s']:.1f} "
+            + f"| {FLOORS.get(r['engine'], r['engine'])} | {r['workers']} | {r['frames']} "
+            f"| {r['wall_s']:.1f} "
             f"| {r['engine_start_s']:.1f} "
             f"| {r['speed_up']:.2f}x | {r['frames_per_s']:.0f} | {r['frames_per_s_per_core']:.0f} "
             f"| {r['frames_per_cpu_s']:.0f} "
-            f"| {r['overhead_s_mean']:.2f}, {r['overhead_s_max']:.2f} | {r['peak_rss_mb_per_worker']:.0f} |"
+            f"| {_overhead(r)} | {r['peak_rss_mb_per_worker']:.0f} |"
         )
     if rounds:
         print(f"\nMedians over the {args.rounds} rounds (each speed-up over its own round's one worker)\n")
@@ -211,11 +296,19 @@ def main() -> None:
             sel = [r for r in results if r["engine"] == engine and r["workers"] == workers]
             med = {k: statistics.median(r[k] for r in sel) for k in MEDIAN_KEYS}
             print(
-                f"| {engine} | {workers} | {med['speed_up']:.2f}x | {med['frames_per_s']:.0f} "
+                f"| {FLOORS.get(engine, engine)} | {workers} | {med['speed_up']:.2f}x "
+                f"| {med['frames_per_s']:.0f} "
                 f"| {med['frames_per_s_per_core']:.0f} | {med['frames_per_cpu_s']:.0f} |"
             )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+def _overhead(r: dict[str, Any]) -> str:
+    """The overhead cell: a floor peer has no engine, so none."""
+    if r["engine"] in FLOORS:
+        return "-"
+    return f"{r['overhead_s_mean']:.2f}, {r['overhead_s_max']:.2f}"
 
 
 if __name__ == "__main__":
