@@ -218,8 +218,8 @@ def _floor_case(kind: str, workers: int, recs: list[Path]) -> dict[str, Any]:
         "frames_per_s_per_core": frames / wall / workers,
         "task_s_mean": sum(d["task_s"] for d in done) / len(done),
         "frames_per_cpu_s": frames / sum(d["cpu_s"] for d in done),
-        "overhead_s_mean": float("nan"),
-        "overhead_s_max": float("nan"),
+        "overhead_s_mean": None,  # no engine: no overhead (the table prints "-")
+        "overhead_s_max": None,
         "peak_rss_mb_per_worker": max(d["peak_rss_mb"] for d in done),
         "worker_pids": sorted({d["pid"] for d in done}),
     }

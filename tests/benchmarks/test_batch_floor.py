@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -34,3 +35,4 @@ def test_the_floor_cases_are_in_the_table_each_over_its_own_one_worker(
     assert (one["frames"], one["recordings"], one["workers"]) == (120, 2, 1)
     assert one["frames_per_s_per_core"] == pytest.approx(one["frames"] / one["wall_s"])
     assert bb._overhead(one) == "-"
+    assert json.loads(json.dumps(one, allow_nan=False))["overhead_s_mean"] is None  # --json stays valid JSON
