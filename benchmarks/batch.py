@@ -137,23 +137,44 @@ def _case(engine: str, workers: int, recs: list[Path], out: Path, temp: Path) ->
     failed = [e["name"] for e in entries if e["status"] != "done"]
     if failed:
         raise SystemExit(f"{engine} x{workers}: failed: {failed}")
-    frames = sum(e["frames"] for e in entries)
     overheads = [e["timings_s"]["overhead"] for e in entries]
+    return _result(
+        engine,
+        workers,
+        wall,
+        t_start,
+        [(e["frames"], e["timings_s"]["task"], e["timings_s"]["cpu"]) for e in entries],
+        (sum(overheads) / len(overheads), max(overheads)),
+        [(e["worker"]["pid"], e["worker"]["peak_rss_mb"]) for e in entries],
+    )
+
+
+def _result(
+    engine: str,
+    workers: int,
+    wall: float,
+    start: float,
+    tasks: list[tuple[int, float, float]],
+    overhead: tuple[float, float] | tuple[None, None],
+    procs: list[tuple[int, float]],
+) -> dict[str, Any]:
+    """One case's row: ``tasks`` are (frames, task s, CPU s), ``procs`` (pid, peak RSS MB) per task."""
+    frames = sum(t[0] for t in tasks)
     return {
         "engine": engine,
         "workers": workers,
-        "recordings": len(entries),
+        "recordings": len(tasks),
         "frames": frames,
         "wall_s": wall,
-        "engine_start_s": t_start,
+        "engine_start_s": start,
         "frames_per_s": frames / wall,
         "frames_per_s_per_core": frames / wall / workers,
-        "task_s_mean": sum(e["timings_s"]["task"] for e in entries) / len(entries),
-        "frames_per_cpu_s": frames / sum(e["timings_s"]["cpu"] for e in entries),
-        "overhead_s_mean": sum(overheads) / len(overheads),
-        "overhead_s_max": max(overheads),
-        "peak_rss_mb_per_worker": max(e["worker"]["peak_rss_mb"] for e in entries),
-        "worker_pids": sorted({e["worker"]["pid"] for e in entries}),
+        "task_s_mean": sum(t[1] for t in tasks) / len(tasks),
+        "frames_per_cpu_s": frames / sum(t[2] for t in tasks),
+        "overhead_s_mean": overhead[0],  # None for a floor: no engine, no overhead (the table prints "-")
+        "overhead_s_max": overhead[1],
+        "peak_rss_mb_per_worker": max(rss for _, rss in procs),
+        "worker_pids": sorted({pid for pid, _ in procs}),
     }
 
 
@@ -163,8 +184,7 @@ def _floor_task(path: str, motion: bool) -> dict[str, Any]:
 
     from agrisort_logs.batch.task import peak_rss_mb
     from agrisort_logs.pipeline.decode import decode_for_tracking
-    from agrisort_logs.recording import MessageDecoder, image_message, open_recording
-    from agrisort_logs.recording.images import IMAGE_TYPES
+    from agrisort_logs.recording import MessageDecoder, image_message, open_recording, pick_cameras
     from agrisort_logs.rosmsgs import make_typestore
     from tracker import TrackerConfig
     from tracker.cmc import make_estimator
@@ -177,7 +197,8 @@ def _floor_task(path: str, motion: bool) -> dict[str, Any]:
     frames = 0
     try:
         decoder = MessageDecoder(rec.ros_version, make_typestore(rec.ros_version))
-        topics = {i: t for i, t in rec.topics.items() if t.msgtype in IMAGE_TYPES}
+        # the camera that process picks (the only colour image topic), as process picks it
+        topics = {t.id: t for t in pick_cameras(rec, decoder, [])}
         for raw in rec.messages(set(topics)):
             topic = topics[raw.topic_id]
             img = image_message(topic.msgtype, decoder.decode(topic, raw.data), encoding=topic.encoding)
@@ -206,23 +227,15 @@ def _floor_case(kind: str, workers: int, recs: list[Path]) -> dict[str, Any]:
         futures = [pool.submit(_floor_task, str(r), kind == "floor-motion") for r in recs]
         done = [f.result() for f in futures]
     wall = time.perf_counter() - t0
-    frames = sum(d["frames"] for d in done)
-    return {
-        "engine": kind,
-        "workers": workers,
-        "recordings": len(done),
-        "frames": frames,
-        "wall_s": wall,
-        "engine_start_s": 0.0,
-        "frames_per_s": frames / wall,
-        "frames_per_s_per_core": frames / wall / workers,
-        "task_s_mean": sum(d["task_s"] for d in done) / len(done),
-        "frames_per_cpu_s": frames / sum(d["cpu_s"] for d in done),
-        "overhead_s_mean": None,  # no engine: no overhead (the table prints "-")
-        "overhead_s_max": None,
-        "peak_rss_mb_per_worker": max(d["peak_rss_mb"] for d in done),
-        "worker_pids": sorted({d["pid"] for d in done}),
-    }
+    return _result(
+        kind,
+        workers,
+        wall,
+        0.0,
+        [(d["frames"], d["task_s"], d["cpu_s"]) for d in done],
+        (None, None),
+        [(d["pid"], d["peak_rss_mb"]) for d in done],
+    )
 
 
 def main() -> None:

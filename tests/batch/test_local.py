@@ -123,8 +123,6 @@ def test_the_largest_recordings_run_first_and_batch_json_keeps_the_given_order(
 
 
 def test_a_changed_recording_or_setting_is_done_again(demo_seq: Path, tmp_path: Path) -> None:
-    from converters.recording import sequence_to_recording
-
     rec = sequence_to_recording(demo_seq, tmp_path / "r.mcap", max_frames=20).path
     out = tmp_path / "out"
     argv = ["batch", str(rec), "--out", str(out), "--no-progress", "--workers", "1"]
