@@ -140,7 +140,9 @@ def ours(
             motions_out[info.name] = motions
         if config.offline_stitch:  # the offline pass is part of the default preset, timed with it
             t0 = time.perf_counter()
-            rows, stitched = stitch_rows(rows, motions, config, (info.width, info.height))
+            rows, stitched = stitch_rows(
+                rows, motions, config, (info.width, info.height), tracker.closures
+            )
             spent += time.perf_counter() - t0
             if stitch_out is not None:
                 stitch_out[info.name] = (stitched.tracks_before, time.perf_counter() - t0)

@@ -21,20 +21,26 @@ from tracker.cmc import (
 from tracker.config import PRESETS, TrackerConfig
 from tracker.errors import ConfigError, InputError, TrackerError
 from tracker.kalman import BoxKalmanFilter
+from tracker.loops import Closure, LoopCloser, LoopStats
+from tracker.posegraph import Alignment, align_poses
 from tracker.stitch import Merge, RowFrame, StitchResult, stitch
 
 __all__ = [
     "CMC_METHODS",
     "PRESETS",
     "AgriSORT",
+    "Alignment",
     "Assignment",
     "BackfilledBox",
     "BoxKalmanFilter",
     "CameraMotion",
+    "Closure",
     "ConfigError",
     "IdentityEstimator",
     "InputError",
     "LKEstimator",
+    "LoopCloser",
+    "LoopStats",
     "Merge",
     "MotionEstimator",
     "MotionSource",
@@ -46,6 +52,7 @@ __all__ = [
     "TrackerConfig",
     "TrackerError",
     "Tracks",
+    "align_poses",
     "assign",
     "cxcywh_to_xyxy",
     "iou_matrix",

@@ -13,6 +13,7 @@ from tracker.config import TrackerConfig
 from tracker.errors import InputError
 from tracker.inputs import Detections, frame_input
 from tracker.kalman import BoxKalmanFilter
+from tracker.loops import Closure, LoopCloser, corrected_centres
 from tracker.reregister import map_offset
 
 __all__ = ["AgriSORT"]
@@ -52,6 +53,14 @@ class AgriSORT(Tracker):
         )
         self.motion_failures = 0
         self.reregistrations = 0
+        cfg = self.config
+        self.loops = (
+            LoopCloser(
+                cfg.keyframe_spacing, cfg.loop_min_age_s, cfg.loop_check_s, min_inliers=cfg.loop_min_inliers
+            )
+            if cfg.loop_closure
+            else None
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -74,6 +83,14 @@ class AgriSORT(Tracker):
         self._size: tuple[int, int] | None = None
         self.motion_failures = 0
         self.reregistrations = 0
+        self._image: tuple[Image, float] | None = None  # this frame's image and its scale (loop closing)
+        if self.loops is not None:
+            self.loops.reset()
+
+    @property
+    def closures(self) -> list[Closure]:
+        """The loop closures accepted so far (empty without ``config.loop_closure``), for the alignment."""
+        return self.loops.closures if self.loops is not None else []
 
     def _past(self, seconds: float) -> NDArray[np.bool_]:
         """Tracks unmatched for longer than ``seconds`` (frame-by-frame sums of dt carry rounding error)."""
@@ -175,7 +192,31 @@ class AgriSORT(Tracker):
         frame_index = self._frame_index
         self._frame_index += 1
         self._kf.predict(cam.matrix, dt, self.config.predict_size)
+        if self.loops is not None and self._size is not None:
+            self._image = None if frame is None else (frame, scale)
+            self.loops.advance(cam.matrix, dt, self._size)
+            self._close_loop(force=False)
         return frame_index, dt, cam, source
+
+    def _close_loop(self, force: bool) -> bool:
+        """Register this frame against an old keyframe where due; an accepted closure corrects the tracks.
+
+        Returns:
+            Whether a closure was accepted (every track's centre corrected by its share of the drift).
+        """
+        if self.loops is None or self._image is None:
+            return False
+        frame, scale = self._image
+
+        def prepare() -> tuple[Image, float]:
+            gray = self.estimator.prepare(frame)
+            return gray, frame.shape[1] / gray.shape[1] / scale
+
+        correction = self.loops.check(prepare, force)
+        if correction is None:
+            return False
+        self._kf.x[:, :2] = corrected_centres(self._kf.x[:, :2], self._since, correction)
+        return True
 
     def _associate(self, detections: Detections) -> tuple[IntArray, BoolArray]:
         """Match the predicted tracks to the detections, pass by pass.
@@ -235,7 +276,11 @@ class AgriSORT(Tracker):
         """
         seen = (remembered & in_view).nonzero()[0]
         offset = map_offset(self._kf.x[seen], xyxy_to_cxcywh(free), self.config.reregister_support)
-        if offset is not None:
+        if offset is not None and self.loops is not None:  # a proposal: only the image may confirm it
+            if self._close_loop(force=True):
+                t_boxes[:] = cxcywh_to_xyxy(self._kf.x)
+                self.reregistrations += 1
+        elif offset is not None:
             rows = remembered.nonzero()[0]
             self._kf.shift(rows, offset)
             t_boxes[rows] = cxcywh_to_xyxy(self._kf.x[rows])

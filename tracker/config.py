@@ -49,6 +49,15 @@ class TrackerConfig:
         reregister: Before re-finding remembered tracks, shift them by the drift that several of them in
             view agree on (:func:`tracker.reregister.map_offset`): a loop closure on the remembered bunches.
         reregister_support: Remembered tracks that must agree on one offset for it to be applied.
+        loop_closure: Keep keyframes along the walk and register the frame against an old one where the
+            predicted view overlaps it (:class:`tracker.loops.LoopCloser`): an accepted closure corrects
+            the remembered tracks' drift, and re-registration's offsets are only proposals that trigger
+            such a registration (never applied unconfirmed). Its closures feed the offline alignment.
+        loop_min_inliers: RANSAC inliers a loop closure needs.
+        loop_check_s: Seconds between two registrations against old keyframes.
+        loop_min_age_s: A keyframe this many seconds old or older is a loop (a younger one the
+            frame-to-frame chain covers).
+        keyframe_spacing: A new keyframe where the view has moved this fraction of its width from every kept one.
         refine_motion: Correct the camera motion with the matched tracks' median residual (off in
             both presets: with a few matches that residual is mostly detection noise, and applied every
             frame it random-walks the remembered tracks, so bunches seen again get new ids).
@@ -88,6 +97,11 @@ class TrackerConfig:
     memory_iou: float = 0.1
     reregister: bool = False
     reregister_support: int = 2
+    loop_closure: bool = False
+    loop_min_inliers: int = 40
+    loop_check_s: float = 0.5
+    loop_min_age_s: float = 2.0
+    keyframe_spacing: float = 0.33
     refine_motion: bool = False
     backfill: bool = False
     end_confirm: bool = False
@@ -116,6 +130,10 @@ class TrackerConfig:
                 raise ConfigError(f"{name} must be in (0, 1], got {value}")
         if self.reregister_support < 2:
             raise ConfigError(f"reregister_support must be >= 2, got {self.reregister_support}")
+        if self.loop_min_inliers < 6 or min(self.loop_check_s, self.loop_min_age_s) < 0:
+            raise ConfigError("loop_min_inliers must be >= 6, loop_check_s and loop_min_age_s >= 0")
+        if self.keyframe_spacing <= 0:
+            raise ConfigError(f"keyframe_spacing must be > 0, got {self.keyframe_spacing}")
         if self.min_hits < 1 or self.tentative_max_misses < 0:
             raise ConfigError("min_hits must be >= 1 and tentative_max_misses >= 0")
         if self.max_coast_s < 0 or self.memory_s < 0:
@@ -156,6 +174,7 @@ class TrackerConfig:
                 end_confirm=True,
                 offline_stitch=True,
                 reregister=True,
+                loop_closure=True,
                 cmc_retry="orb-affine",
             )
         else:

@@ -10,13 +10,16 @@ links form chains, and each chain takes its first tracklet's id. Every merge is 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tracker.errors import InputError
+from tracker.loops import Closure
 from tracker.lsap import linear_sum_assignment
+from tracker.posegraph import Alignment, align_poses
 
 __all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
 
@@ -58,6 +61,25 @@ class RowFrame:
             inverse = self._to_row[-1] if self._to_row else np.eye(3)
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
         self._to_row.append(inverse)
+
+    def align(self, closures: Sequence[Closure], closure_weight: float = 1.0) -> Alignment:
+        """Align the walk with its loop closures (:func:`tracker.posegraph.align_poses`), in place.
+
+        Every frame's transform to the row frame becomes the aligned one, so that stitching and the row
+        positions see one consistent map. Call it once, after the last :meth:`add`.
+
+        Returns:
+            What the alignment did (the closures used and dropped, its time).
+        """
+        result = align_poses(self._to_row, closures, self._sizes, closure_weight)
+        self._to_row = result.poses
+        if self._to_row:
+            self._to_frame = np.asarray(np.linalg.inv(self._to_row[-1]), dtype=np.float64)
+        return result
+
+    def transforms(self) -> list[FloatArray]:
+        """Every frame's 3x3 transform, its pixels -> the row frame (copies)."""
+        return [m.copy() for m in self._to_row]
 
     def at_border(
         self, frame: int | NDArray[np.int64], boxes: FloatArray, margin: float = 2.0

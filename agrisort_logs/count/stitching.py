@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agrisort_logs.mot import ResultRow
-from tracker import RowFrame, StitchResult, TrackerConfig, stitch
+from tracker import Closure, RowFrame, StitchResult, TrackerConfig, stitch
 from tracker.boxes import xywh_to_xyxy
 
 __all__ = ["stitch_rows"]
@@ -19,6 +19,7 @@ def stitch_rows(
     motions: Sequence[NDArray[np.float64]],
     config: TrackerConfig,
     image_size: tuple[int, int] | None = None,
+    closures: Sequence[Closure] = (),
 ) -> tuple[list[ResultRow], StitchResult]:
     """Give the rows of tracklets that are one bunch one id (:func:`tracker.stitch.stitch`).
 
@@ -27,6 +28,8 @@ def stitch_rows(
         motions: Every frame's camera motion (previous -> current 3x3), in frame order.
         config: ``stitch_distance``, ``stitch_size_ratio`` and ``iou_threshold`` are used.
         image_size: The frames' (width, height), so that boxes cut by the image border are told apart.
+        closures: The tracker's loop closures (:attr:`tracker.AgriSORT.closures`): the row frame is
+            aligned with them first (:meth:`tracker.RowFrame.align`).
 
     Returns:
         The rows with final ids (one row per id and frame: a matched box wins over a coasting one),
@@ -35,6 +38,8 @@ def stitch_rows(
     row = RowFrame()
     for m in motions:
         row.add(m, image_size)
+    if closures:
+        row.align(closures)
     arr = np.array([r[:6] for r in rows], dtype=np.float64).reshape(-1, 6)
     scores = np.array([r[6] for r in rows], dtype=np.float64)
     matched = scores > 0

@@ -224,7 +224,7 @@ def track_sequence(
     if config.offline_stitch:
         t0 = time.perf_counter()
         run.rows, stitched = stitch_rows(
-            run.rows, [m.matrix for m in run.motion], config, (info.width, info.height)
+            run.rows, [m.matrix for m in run.motion], config, (info.width, info.height), tracker.closures
         )
         run.stitch_seconds = time.perf_counter() - t0
         run.tracks = stitched.tracks_after

@@ -1,0 +1,381 @@
+"""Loop closures verified by the image: keyframes along the walk, and the frame registered against them.
+
+Chained frame-to-frame camera motion drifts. When the camera comes back to a part of the row it saw more
+than a few seconds ago, the remembered bunches are where the drifted chain puts them, and on a row of
+look-alike bunches a drift of one bunch spacing re-finds the neighbour. A visual SLAM system closes such
+a loop with the image, never with the map's objects alone: :class:`LoopCloser` keeps sparse keyframes
+(ORB features and the frame's transform to the row frame) and, where the predicted view overlaps an old
+keyframe, registers the frame against it (features matched, a RANSAC affine fit). A closure is accepted
+only with enough inliers, a sane transform, and a correction that agrees with the predicted overlap.
+
+An accepted closure gives two things: the correction of the current frame's pose (the tracker carries its
+remembered tracks by it, weighted by how long ago each was last seen, as a pose graph would spread the
+error), and a :class:`Closure` edge for the offline global alignment (:mod:`tracker.posegraph`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tracker.errors import ConfigError
+
+__all__ = ["Closure", "Correction", "LoopCloser", "LoopStats", "corrected_centres"]
+
+FloatArray = NDArray[np.float64]
+Image = NDArray[np.uint8]
+
+# a 5x5 grid over the unit square: predicted and measured overlaps, and the size of a correction
+_U, _V = np.meshgrid(np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 5))
+_UNIT_GRID = np.stack([_U.ravel(), _V.ravel()], axis=1)
+
+
+@dataclass(frozen=True)
+class Closure:
+    """One loop closure, verified by the image.
+
+    Attributes:
+        keyframe: 0-based tracker frame index of the keyframe.
+        frame: 0-based tracker frame index of the frame registered against it.
+        matrix: 3x3 affine transform from the keyframe's pixels to the frame's.
+        inliers: RANSAC inliers of the fit.
+        correction_px: Mean distance, over the frame, between where the chained motion and the closure
+            put the keyframe's view: the drift the closure corrects.
+    """
+
+    keyframe: int
+    frame: int
+    matrix: FloatArray
+    inliers: int
+    correction_px: float
+
+
+@dataclass(frozen=True)
+class Correction:
+    """What an accepted closure changes in the current frame.
+
+    Attributes:
+        matrix: 3x3 transform from where the chained motion predicts a remembered point in this frame to
+            where the closure puts it.
+        span_s: Seconds of walk the error built up over: a track last matched that long ago (or longer)
+            takes the whole correction, a track matched just now none of it.
+    """
+
+    matrix: FloatArray
+    span_s: float
+
+
+@dataclass
+class LoopStats:
+    """Counters of one walk's loop closing (they live on the instance).
+
+    Attributes:
+        keyframes: Keyframes kept.
+        proposed: Frames registered against an old keyframe (its predicted view overlapped).
+        accepted: Registrations accepted as closures.
+        rejected: Registrations the image did not confirm.
+        seconds: Time spent on features, registration and keyframes.
+    """
+
+    keyframes: int = 0
+    proposed: int = 0
+    accepted: int = 0
+    rejected: int = 0
+    seconds: float = 0.0
+    reasons: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class _Keyframe:
+    frame: int
+    time: float
+    pose: FloatArray  # 3x3: this keyframe's pixels -> row frame
+    centre: FloatArray  # (2,) its image centre in the row frame
+    points: NDArray[np.float32]  # (N, 2) feature positions, full-resolution pixels
+    descriptors: NDArray[np.uint8]  # (N, 32) ORB descriptors
+
+
+def _apply(m: FloatArray, pts: FloatArray) -> FloatArray:
+    p = pts @ m[:2, :2].T + m[:2, 2]
+    if np.allclose(m[2], (0.0, 0.0, 1.0)):
+        return p
+    w = pts @ m[2, :2] + m[2, 2]
+    return p / np.where(np.abs(w) < 1e-12, 1e-12, w)[:, None]
+
+
+def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
+    w, h = size
+    ok = (pts[:, 0] >= 0) & (pts[:, 0] <= w) & (pts[:, 1] >= 0) & (pts[:, 1] <= h)
+    return float(ok.mean())
+
+
+class LoopCloser:
+    """Keyframes and image-verified loop closures for one walk.
+
+    Feed every frame's camera motion with :meth:`advance`, then call :meth:`check` on the frames where
+    the image is at hand. Keyframes are kept where the view has moved by ``spacing`` of its width from
+    every kept one, so their number grows with the ground covered, not with time (and is capped at
+    ``max_keyframes``, the oldest dropped first).
+
+    Args:
+        spacing: A new keyframe where the view's centre is this fraction of its width from every keyframe.
+        min_age_s: A keyframe younger than this is not a loop (the frame-to-frame chain covers it).
+        check_s: Seconds between two registrations (a forced one, :meth:`check` with ``force``, excepted).
+        min_inliers: RANSAC inliers a closure needs.
+        min_overlap: Fraction of the keyframe's view that must be predicted, and measured, in the frame.
+        max_correction: Largest correction accepted, in image widths (mean over the frame).
+        n_features: ORB features per keyframe or registered frame.
+        ransac_px: RANSAC threshold in working-image pixels.
+        max_keyframes: Keyframes kept at most (about 20 KB each).
+
+    Raises:
+        ConfigError: A setting is out of range.
+    """
+
+    def __init__(
+        self,
+        spacing: float = 0.33,
+        min_age_s: float = 3.0,
+        check_s: float = 0.5,
+        min_inliers: int = 40,
+        min_overlap: float = 0.6,
+        max_correction: float = 0.35,
+        n_features: int = 500,
+        ransac_px: float = 2.0,
+        max_keyframes: int = 20000,
+    ) -> None:
+        if spacing <= 0 or min_age_s < 0 or check_s < 0 or min_inliers < 6 or not 0 < min_overlap <= 1:
+            raise ConfigError(
+                "loop closing needs spacing > 0, min_age_s >= 0, check_s >= 0, min_inliers >= 6 and "
+                "min_overlap in (0, 1]"
+            )
+        self.spacing = spacing
+        self.min_age_s = min_age_s
+        self.check_s = check_s
+        self.min_inliers = min_inliers
+        self.min_overlap = min_overlap
+        self.max_correction = max_correction
+        self.ransac_px = ransac_px
+        self.max_keyframes = max_keyframes
+        self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10)
+        self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the walk: keyframes, closures, pose and counters."""
+        self.closures: list[Closure] = []
+        self.stats = LoopStats()
+        self._keyframes: list[_Keyframe] = []
+        self._pose: FloatArray = np.eye(3)  # the current frame's pixels -> row frame
+        self._frame = -1
+        self._time = 0.0
+        self._last_check = -np.inf
+        self._last_snap = 0.0
+        self._checked = -1  # the frame last registered
+        self._size: tuple[int, int] = (0, 0)
+        self._arrays: tuple[FloatArray, FloatArray] | None = None
+
+    @property
+    def keyframe_bytes(self) -> int:
+        """Memory held by the keyframes' features."""
+        return sum(k.points.nbytes + k.descriptors.nbytes + 200 for k in self._keyframes)
+
+    def advance(self, motion: FloatArray, dt: float, image_size: tuple[int, int]) -> None:
+        """Move to the next frame: ``motion`` is the previous frame's pixels -> this frame's (3x3)."""
+        self._frame += 1
+        self._size = image_size
+        if self._frame == 0:
+            return
+        self._time += dt
+        try:
+            inverse = np.linalg.inv(np.asarray(motion, np.float64))
+        except np.linalg.LinAlgError:
+            return
+        if np.all(np.isfinite(inverse)):
+            self._pose = self._pose @ inverse
+
+    def _centre(self, pose: FloatArray) -> FloatArray:
+        w, h = self._size
+        return _apply(pose, np.array([[w / 2, h / 2]]))[0]
+
+    def _index(self) -> tuple[FloatArray, FloatArray]:
+        """The keyframes' centres (K, 2) and times (K,), as arrays (rebuilt when a keyframe is added)."""
+        if self._arrays is None:
+            self._arrays = (
+                np.array([k.centre for k in self._keyframes]).reshape(-1, 2),
+                np.array([k.time for k in self._keyframes], np.float64),
+            )
+        return self._arrays
+
+    def _reach(self) -> float:
+        """One image width, in row-frame pixels, at the current frame's scale."""
+        return float(self._size[0] * np.sqrt(abs(np.linalg.det(self._pose[:2, :2]))))
+
+    def _wants_keyframe(self) -> bool:
+        if not self._keyframes:
+            return True
+        centres, _ = self._index()
+        nearest = float(np.min(np.linalg.norm(centres - self._centre(self._pose), axis=1)))
+        return nearest > self.spacing * self._reach()
+
+    def _candidate(self) -> tuple[_Keyframe, FloatArray] | None:
+        """The old keyframe whose view the chain predicts to overlap this frame most, with the prediction."""
+        if not self._keyframes:
+            return None
+        centres, times = self._index()
+        near = (times <= self._time - self.min_age_s) & (
+            np.linalg.norm(centres - self._centre(self._pose), axis=1) < 1.5 * self._reach()
+        )
+        if not near.any():
+            return None
+        w, h = self._size
+        to_frame = np.linalg.inv(self._pose)
+        grid = _UNIT_GRID * (w, h)
+        best: tuple[float, _Keyframe, FloatArray] | None = None
+        for i in np.flatnonzero(near):
+            k = self._keyframes[int(i)]
+            predicted = to_frame @ k.pose  # keyframe pixels -> this frame's
+            overlap = _inside(_apply(predicted, grid), self._size)
+            if overlap >= self.min_overlap and (best is None or overlap > best[0]):
+                best = (overlap, k, predicted)
+        return None if best is None else (best[1], best[2])
+
+    def due(self, force: bool = False) -> bool:
+        """Whether this frame should be given to :meth:`check` (a keyframe or a registration is due)."""
+        if self._checked == self._frame or self._size[0] <= 0:
+            return False
+        if self._wants_keyframe():
+            return True
+        return (force or self._time - self._last_check >= self.check_s) and self._candidate() is not None
+
+    def check(
+        self, prepare: Callable[[], tuple[Image, float] | None], force: bool = False
+    ) -> Correction | None:
+        """Keep this frame as a keyframe where due, and register it against an old keyframe where due.
+
+        Args:
+            prepare: Gives the grey working image and the factor from its pixels to full-resolution
+                ones (None: no image); called only where features are needed.
+            force: Register now even if the last registration was less than ``check_s`` ago (a proposal
+                of the remembered bunches asks for it).
+
+        Returns:
+            The correction of an accepted closure, or None.
+        """
+        if not self.due(force):
+            return None
+        t0 = time.perf_counter()
+        try:
+            return self._check(prepare, force)
+        finally:
+            self.stats.seconds += time.perf_counter() - t0
+
+    def _check(self, prepare: Callable[[], tuple[Image, float] | None], force: bool) -> Correction | None:
+        self._checked = self._frame
+        image = prepare()
+        if image is None:
+            return None
+        gray, to_full = image
+        if min(gray.shape[:2]) < 32:
+            return None
+        kps, desc = self._orb.detectAndCompute(gray, None)
+        if desc is None or len(kps) < self.min_inliers:
+            return None
+        pts = np.array([k.pt for k in kps], np.float32) * np.float32(to_full)
+        desc = np.asarray(desc, np.uint8)
+        out = None
+        if force or self._time - self._last_check >= self.check_s:
+            candidate = self._candidate()
+            if candidate is not None:
+                self._last_check = self._time
+                out = self._register(candidate[0], candidate[1], pts, desc, to_full)
+        if self._wants_keyframe():
+            self._keyframes.append(
+                _Keyframe(self._frame, self._time, self._pose.copy(), self._centre(self._pose), pts, desc)
+            )
+            if len(self._keyframes) > self.max_keyframes:
+                del self._keyframes[0]
+            self._arrays = None
+            self.stats.keyframes = len(self._keyframes)
+        return out
+
+    def _reject(self, reason: str) -> None:
+        self.stats.rejected += 1
+        self.stats.reasons[reason] = self.stats.reasons.get(reason, 0) + 1
+
+    def _register(
+        self,
+        key: _Keyframe,
+        predicted: FloatArray,
+        pts: NDArray[np.float32],
+        desc: NDArray[np.uint8],
+        to_full: float,
+    ) -> Correction | None:
+        self.stats.proposed += 1
+        pairs = self._matcher.knnMatch(key.descriptors, desc, k=2)
+        good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
+        if len(good) < self.min_inliers:
+            self._reject("too few matches")
+            return None
+        src = key.points[[m.queryIdx for m in good]]
+        dst = pts[[m.trainIdx for m in good]]
+        m, inl = cv2.estimateAffinePartial2D(  # a similarity: it extrapolates past a small overlap
+            src,
+            dst,
+            method=cv2.RANSAC,
+            ransacReprojThreshold=self.ransac_px * to_full,
+            maxIters=2000,
+            confidence=0.999,
+            refineIters=10,
+        )
+        if m is None or inl is None or not np.all(np.isfinite(m)):
+            self._reject("no transform")
+            return None
+        inliers = int(inl.sum())
+        if inliers < self.min_inliers:
+            self._reject("too few inliers")
+            return None
+        measured = np.vstack([m, [0.0, 0.0, 1.0]])
+        scale = np.sqrt(abs(np.linalg.det(measured[:2, :2])))
+        w, h = self._size
+        grid = _UNIT_GRID * (w, h)
+        if not 0.5 <= scale <= 2.0 or _inside(_apply(measured, grid), self._size) < self.min_overlap:
+            self._reject("implausible transform")
+            return None
+        correction = measured @ np.linalg.inv(predicted)  # predicted positions -> measured ones
+        moved = float(np.mean(np.linalg.norm(_apply(correction, grid) - grid, axis=1)))
+        if moved > self.max_correction * w:
+            self._reject("disagrees with the predicted view")
+            return None
+        self.stats.accepted += 1
+        self.closures.append(Closure(key.frame, self._frame, measured, inliers, moved))
+        span = self._time - max(key.time, self._last_snap)
+        self._pose = key.pose @ np.linalg.inv(measured)  # the frame's pose, from the map
+        self._last_snap = self._time
+        return Correction(correction, max(span, 1e-6))
+
+
+def corrected_centres(centres: FloatArray, since_s: FloatArray, correction: Correction) -> FloatArray:
+    """Track centres moved by a closure's correction, each as far as its own drift built up.
+
+    A track last matched ``correction.span_s`` ago or earlier was carried by the whole drifted chain and
+    takes the whole correction; one matched just now takes none; in between, the share of the span (the
+    chain's error grows with the frames it was carried over, as a pose graph would spread it).
+
+    Args:
+        centres: (N, 2) track centres in the current frame's pixels, as the chained motion put them.
+        since_s: (N,) seconds since each track's last match.
+        correction: The accepted closure's correction.
+
+    Returns:
+        The (N, 2) corrected centres.
+    """
+    c = np.asarray(centres, np.float64).reshape(-1, 2)
+    share = np.clip(np.asarray(since_s, np.float64) / correction.span_s, 0.0, 1.0)
+    out: FloatArray = c + share[:, None] * (_apply(correction.matrix, c) - c)
+    return out
