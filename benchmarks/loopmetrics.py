@@ -55,7 +55,8 @@ def _map_many(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
 def drift(est: Sequence[np.ndarray], true: Sequence[np.ndarray], size: tuple[int, int]) -> np.ndarray:
     """Per frame, the row-frame distance of the estimated and true positions of its grid points."""
     g = _GRID * size
-    return np.array([np.linalg.norm(_map(a, g) - _map(b, g), axis=1).mean() for a, b in zip(est, true)])
+    pairs = zip(est, true, strict=True)
+    return np.array([np.linalg.norm(_map(a, g) - _map(b, g), axis=1).mean() for a, b in pairs])
 
 
 def loop_error(
@@ -70,7 +71,7 @@ def loop_error(
     g = _GRID * size
     w, h = size
     n = len(est)
-    gap = max(1, int(round(min_gap_s * fps)))
+    gap = max(1, round(min_gap_s * fps))
     est_inv = [np.linalg.inv(p) for p in est]
     true_inv = [np.linalg.inv(p) for p in true]
     # every frame's grid in the row frame, estimated and true: (N, G, 2)

@@ -57,7 +57,8 @@ class TrackerConfig:
         loop_check_s: Seconds between two registrations against old keyframes.
         loop_min_age_s: A keyframe this many seconds old or older is a loop (a younger one the
             frame-to-frame chain covers).
-        keyframe_spacing: A new keyframe where the view has moved this fraction of its width from every kept one.
+        keyframe_spacing: A new keyframe where the view has moved this fraction of its width from every
+            kept one.
         refine_motion: Correct the camera motion with the matched tracks' median residual (off in
             both presets: with a few matches that residual is mostly detection noise, and applied every
             frame it random-walks the remembered tracks, so bunches seen again get new ids).

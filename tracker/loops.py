@@ -201,7 +201,8 @@ class LoopCloser:
 
     def _centre(self, pose: FloatArray) -> FloatArray:
         w, h = self._size
-        return _apply(pose, np.array([[w / 2, h / 2]]))[0]
+        out: FloatArray = _apply(pose, np.array([[w / 2, h / 2]]))[0]
+        return out
 
     def _index(self) -> tuple[FloatArray, FloatArray]:
         """The keyframes' centres (K, 2) and times (K,), as arrays (rebuilt when a keyframe is added)."""

@@ -1,6 +1,7 @@
-"""The global alignment of a walk: every frame's transform to the row frame from the frame-to-frame motions
-and the verified loop closures together (a sparse least-squares pose graph).
+"""The global alignment of a walk: a sparse least-squares pose graph.
 
+Every frame's transform to the row frame comes from the frame-to-frame motions and the verified loop
+closures together.
 Chained motion gives each frame t a pose P_t (its pixels -> the row frame). The alignment solves for a
 small affine correction D_t of each pose, in the row frame, so that the aligned poses D_t P_t keep every
 frame-to-frame motion (D_{t-1} and D_t move the frame's points alike) and honour every closure (the

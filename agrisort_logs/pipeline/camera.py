@@ -21,7 +21,7 @@ from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessa
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
 from agrisort_logs.write.outputs import CameraTopics
 from agrisort_logs.write.summary import CameraSummary
-from tracker import AgriSORT, RowFrame, StitchResult, TrackerConfig, Tracks
+from tracker import AgriSORT, Alignment, RowFrame, StitchResult, TrackerConfig, Tracks
 
 __all__ = ["Camera", "Cameras"]
 
@@ -62,6 +62,7 @@ class Camera:
         self.held: HeldTracks | None = None  # the tracks held for the offline stitching pass
         self.colour = False  # decode in colour at full size (a model detects on it)
         self.stitched: StitchResult | None = None
+        self.alignment: Alignment | None = None  # the row frame's global alignment (loop closures)
 
     def on_image(self, msg: RawMessage, img: ImageMessage) -> None:
         """Take a new image message; it waits in the detection source."""
@@ -138,6 +139,16 @@ class Camera:
             s.tracks -= len(self.stitched.merges)
             s.merges = [asdict(m) for m in self.stitched.merges]
         s.motion_failures = self.tracker.motion_failures
+        if self.tracker.loops is not None:
+            st = self.tracker.loops.stats
+            s.loop_closures = {
+                "keyframes": st.keyframes,
+                "proposed": st.proposed,
+                "accepted": st.accepted,
+                "rejected": st.rejected,
+                "dropped_by_alignment": len(self.alignment.dropped) if self.alignment else 0,
+                "seconds": round(st.seconds + (self.alignment.seconds if self.alignment else 0.0), 4),
+            }
         s.frames_without_detections = self.source.frames_without_detections
         s.pairing = self.source.pairing()
         for warning in self.source.finish(s.frames_read):

@@ -261,6 +261,8 @@ class _Run:
                 continue
             t0 = time.perf_counter()
             cam.end()
+            if cam.tracker.closures:  # one consistent row frame for the stitching and the row positions
+                cam.alignment = cam.row.align(cam.tracker.closures)
             cam.stitched = cam.held.stitch(self.opts.config)
             t1 = time.perf_counter()
             self.timings["stitch"] = self.timings.get("stitch", 0.0) + t1 - t0

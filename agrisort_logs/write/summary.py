@@ -38,6 +38,7 @@ class CameraSummary:
     tracks_before_stitching: int = 0
     merges: list[dict[str, Any]] = field(default_factory=list)
     track_count_topic: str = ""
+    loop_closures: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

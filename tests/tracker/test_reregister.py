@@ -76,13 +76,22 @@ def _walk_back(config: TrackerConfig, drift: float) -> tuple[int, int]:
     return tracker.track_count, tracker.reregistrations
 
 
-def test_the_default_preset_refinds_a_drifted_row() -> None:
-    default = TrackerConfig.preset("default", fps=30.0)
-    assert default.reregister and default.reregister_support == 2
-    ids, closures = _walk_back(default, drift=60.0)  # 0.75 box widths: IoU below memory_iou
+def test_re_registration_alone_refinds_a_drifted_row() -> None:
+    """Without loop closures, the offset the remembered bunches agree on is applied as it is."""
+    alone = TrackerConfig.preset("default", fps=30.0, loop_closure=False)
+    assert alone.reregister and alone.reregister_support == 2
+    ids, closures = _walk_back(alone, drift=60.0)  # 0.75 box widths: IoU below memory_iou
     assert (ids, closures) == (5, 1)
-    without = replace(default, reregister=False)
+    without = replace(alone, reregister=False)
     assert _walk_back(without, drift=60.0)[0] > 5  # the same walk without: new ids for bunches seen again
+
+
+def test_the_default_preset_never_applies_an_offset_the_image_does_not_confirm() -> None:
+    """The default closes loops with the image: here there is none, so the bunches' offset stays a
+    proposal (applied, it could be one bunch spacing on a row of look-alike bunches)."""
+    default = TrackerConfig.preset("default", fps=30.0)
+    assert default.loop_closure and default.reregister
+    assert _walk_back(default, drift=60.0) == (10, 0)
 
 
 def test_no_drift_no_shift() -> None:
