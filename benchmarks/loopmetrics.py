@@ -11,11 +11,25 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from tracker import Closure, align_poses
+from agrisort_logs.mot import SequenceInfo
+from tracker import Closure, LoopStats, align_poses
+
+
+@dataclass(frozen=True)
+class WalkLoops:
+    """What one run of the default preset gave for the row frame: its motions, closures and counters."""
+
+    motions: list[np.ndarray]
+    closures: list[Closure]
+    stats: LoopStats
+
 
 _XS, _YS = np.meshgrid(np.linspace(0, 1, 17), np.linspace(0, 1, 10))
 _GRID = np.stack([_XS.ravel(), _YS.ravel()], axis=1)
@@ -108,3 +122,46 @@ def stats(values: np.ndarray) -> str:
     if not len(values):
         return "-"
     return f"{np.median(values):.1f} / {np.percentile(values, 95):.1f} / {values.max():.1f}"
+
+
+def bunch_width(sequence: Path) -> float:
+    """The median ground-truth box width of a rendered sequence (gt/gt.txt), in pixels."""
+    gt = np.loadtxt(sequence / "gt" / "gt.txt", delimiter=",", ndmin=2)
+    return float(np.median(gt[gt[:, 6] != 0, 4]))
+
+
+def print_row_frame(infos: Sequence[SequenceInfo], walks: dict[str, WalkLoops]) -> None:
+    """Per sequence: the row frame before and after the global alignment, and the loop closures."""
+    print(
+        "\nThe row frame of the default preset, before -> after the global alignment, against the true "
+        "motion (drift: first-frame pixels; loop error: pairs of frames > 2 s apart whose true views "
+        "overlap >= 30%, their relative transform's error in the later frame's pixels; target: p95 under "
+        "10% of the median bunch width; a closure is false past the same; median / p95 / max)\n"
+    )
+    print(
+        "| sequence | drift before | drift after | loop error before | loop error after | 10% bunch | "
+        "keyframes | closures proposed / accepted / rejected | false accepted | dropped by alignment | "
+        "loops ms | alignment ms |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for info in infos:
+        walk = walks.get(info.name)
+        if walk is None:
+            continue
+        size = (info.width, info.height)
+        true_motion = np.loadtxt(info.path / "camera" / "homographies.txt", delimiter=",")[:, 1:]
+        truth = chain(true_motion.reshape(-1, 3, 3))
+        before = chain(walk.motions)
+        t0 = time.perf_counter()
+        res = align_poses(before, walk.closures, [size] * len(before))
+        align_ms = (time.perf_counter() - t0) * 1e3
+        tol = 0.1 * bunch_width(info.path)
+        errors = closure_errors(walk.closures, truth, size)
+        s = walk.stats
+        print(
+            f"| {info.name} | {stats(drift(before, truth, size))} | {stats(drift(res.poses, truth, size))} | "
+            f"{stats(loop_error(before, truth, size, info.frame_rate))} | "
+            f"{stats(loop_error(res.poses, truth, size, info.frame_rate))} | {tol:.1f} | {s.keyframes} | "
+            f"{s.proposed} / {s.accepted} / {s.rejected} | {int((errors > tol).sum())} | "
+            f"{len(res.dropped)} | {s.seconds * 1e3:.0f} | {align_ms:.0f} |"
+        )

@@ -48,7 +48,8 @@ from benchmarks.breakdown import (  # noqa: E402
     sequence_breakdown,
     variety,
 )
-from tracker import CMC_METHODS, AgriSORT, TrackerConfig, make_estimator  # noqa: E402
+from benchmarks.loopmetrics import WalkLoops, print_row_frame  # noqa: E402
+from tracker import CMC_METHODS, AgriSORT, LoopStats, TrackerConfig, make_estimator  # noqa: E402
 
 DEFAULT_CACHE = (
     Path(os.environ.get("AGRISORT_CACHE", Path.home() / ".cache" / "agrisort-logs")) / "vinesim-bench"
@@ -105,10 +106,12 @@ def ours(
     motions_out: dict[str, list] | None = None,
     stitch_out: dict[str, tuple[int, float]] | None = None,
     true_motion: bool = False,
+    loops_out: dict[str, WalkLoops] | None = None,
 ) -> Runner:
     """Run an AgriSORT preset; ``motions_out`` and ``stitch_out`` collect, per sequence, every frame's
-    camera motion and (tracks before stitching, the stitching's seconds). ``true_motion``: an oracle
-    given camera/homographies.txt instead of estimating (what perfect re-registration could give)."""
+    camera motion and (tracks before stitching, the stitching's seconds, the global alignment included),
+    ``loops_out`` the loop closures. ``true_motion``: an oracle given camera/homographies.txt instead of
+    estimating (what perfect re-registration could give)."""
 
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
@@ -138,6 +141,9 @@ def ours(
         spent += time.perf_counter() - t0
         if motions_out is not None:
             motions_out[info.name] = motions
+        if loops_out is not None:
+            stats = tracker.loops.stats if tracker.loops is not None else LoopStats()
+            loops_out[info.name] = WalkLoops(motions, list(tracker.closures), stats)
         if config.offline_stitch:  # the offline pass is part of the default preset, timed with it
             t0 = time.perf_counter()
             rows, stitched = stitch_rows(
@@ -228,8 +234,9 @@ def main() -> None:
     infos = [read_sequence_info(s) for s in find_sequences([args.cache])]
     motions: dict[str, list] = {}  # the default preset's per-frame camera motion, for the row-frame drift
     stitching: dict[str, tuple[int, float]] = {}
+    walks: dict[str, WalkLoops] = {}
     runners: dict[str, Runner] = {
-        "AgriSORT default": ours("default", motions_out=motions, stitch_out=stitching),
+        "AgriSORT default": ours("default", motions_out=motions, stitch_out=stitching, loops_out=walks),
         "AgriSORT paper": ours("paper"),
         "AgriSORT default, true motion (oracle)": ours("default", true_motion=True),
     }
@@ -298,10 +305,11 @@ def main() -> None:
         e = np.array(errs)
         print(f"| {m} | {np.median(e):.3f} | {np.percentile(e, 95):.3f} | {failed} | {n / spent:.1f} |")
     drift = print_drift(infos, motions)
-    default = print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching)
+    print_row_frame(infos, walks)
     oracle = "AgriSORT default, true motion (oracle)"
-    print(f"\n{oracle}: the same count, the camera motion known exactly (drift 0)\n")
     exact = [sequence_breakdown(i.path, results / slug(oracle) / f"{i.name}.txt") for i in infos]
+    default = print_breakdown(infos, results / slug("AgriSORT default"), drift, stitching, exact)
+    print(f"\n{oracle}: the same count, the camera motion known exactly (drift 0)\n")
     print_table(exact)
     spec = json.loads((args.spec or args.shared / "vinesim" / "bench.json").read_text())
     kinds = {s["name"]: variety(s.get("photos", [])) for s in spec}
@@ -332,9 +340,11 @@ def print_breakdown(
     results: Path,
     drift: dict[str, np.ndarray],
     stitching: dict[str, tuple[int, float]],
+    oracle: list[Breakdown],
 ) -> list[Breakdown]:
-    """The default preset's count explained per sequence (benchmarks/breakdown.py), with its drift and
-    the stitching pass's own time; returns the breakdowns."""
+    """The default preset's count explained per sequence (benchmarks/breakdown.py), with its drift, the
+    stitching pass's own time and the oracle gap (absolute count error with the estimated motion minus
+    with the true motion); returns the breakdowns."""
     items = [sequence_breakdown(i.path, results / f"{i.name}.txt") for i in infos]
     frames = {i.name: i.length for i in infos}
     before = {n: str(b) for n, (b, _) in stitching.items()}
@@ -343,6 +353,9 @@ def print_breakdown(
     ms["all"] = f"{sum(s for _, s in stitching.values()) * 1e3:.1f}"
     per_frame = {n: f"{s * 1e6 / frames[n]:.0f}" for n, (_, s) in stitching.items()}
     med = {n: f"{np.median(d):.1f}" for n, d in drift.items()}
+    exact = {b.name: b.count_error for b in oracle}
+    gap = {b.name: f"{abs(b.count_error) - abs(exact[b.name]):+d}" for b in items if b.name in exact}
+    gap["all"] = f"{sum(abs(b.count_error) for b in items) - sum(abs(e) for e in exact.values()):+d}"
     print(
         "\nThe default preset's count explained (each track id belongs to the bunch it matched, IoU >= 0.5, "
         "in "
@@ -352,6 +365,8 @@ def print_breakdown(
     print_table(
         items,
         {
+            "oracle error": {n: f"{e:+d}" for n, e in exact.items()},
+            "oracle gap": gap,
             "ids before stitching": before,
             "drift median px": med,
             "stitching ms": ms,

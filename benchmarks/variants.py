@@ -35,7 +35,7 @@ from agrisort_logs.count import stitch_rows  # noqa: E402
 from agrisort_logs.mot import SequenceInfo, find_sequences, read_sequence_info  # noqa: E402
 from agrisort_logs.pipeline.sequence import track_sequence  # noqa: E402
 from benchmarks.breakdown import Breakdown, breakdown, read_rows, variety  # noqa: E402
-from tracker import ConfigError, TrackerConfig  # noqa: E402
+from tracker import Closure, ConfigError, TrackerConfig  # noqa: E402
 
 STITCH_ONLY = ("offline_stitch", "stitch_distance", "stitch_size_ratio")
 """Options that only the offline pass reads: changing them re-uses a cached forward pass."""
@@ -86,28 +86,45 @@ def forward_key(config: TrackerConfig) -> str:
     return h.hexdigest()[:16]
 
 
-def forward(info: SequenceInfo, config: TrackerConfig, cache: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The sequence's forward pass (no stitching): (N, 7) MOT rows and (frames, 3, 3) motions, cached."""
+def forward(
+    info: SequenceInfo, config: TrackerConfig, cache: Path
+) -> tuple[np.ndarray, np.ndarray, list[Closure]]:
+    """The sequence's forward pass (no stitching): (N, 7) MOT rows, (frames, 3, 3) motions and the loop
+    closures, cached."""
     path = cache / forward_key(config) / f"{info.name}.npz"
     if path.is_file():
         with np.load(path) as data:
-            return data["rows"], data["motions"]
+            return data["rows"], data["motions"], _closures(data["closures"], data["closure_matrices"])
     run = track_sequence(info, None, replace(config, offline_stitch=False))
     rows = np.array([r[:7] for r in run.rows], dtype=np.float64).reshape(-1, 7)
     motions = np.array([m.matrix for m in run.motion], dtype=np.float64).reshape(-1, 3, 3)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".partial.npz")
-    np.savez(tmp, rows=rows, motions=motions)
+    np.savez(
+        tmp,
+        rows=rows,
+        motions=motions,
+        closures=np.array(
+            [(c.keyframe, c.frame, c.inliers, c.correction_px) for c in run.closures], np.float64
+        ).reshape(-1, 4),
+        closure_matrices=np.array([c.matrix for c in run.closures], np.float64).reshape(-1, 3, 3),
+    )
     tmp.replace(path)
-    return rows, motions
+    return rows, motions, run.closures
+
+
+def _closures(table: np.ndarray, matrices: np.ndarray) -> list[Closure]:
+    return [
+        Closure(int(k), int(f), m, int(n), float(c)) for (k, f, n, c), m in zip(table, matrices, strict=True)
+    ]
 
 
 def explain(info: SequenceInfo, config: TrackerConfig, cache: Path) -> Breakdown:
     """The count of one sequence under ``config``: its forward pass (cached), stitched where it is on."""
-    rows, motions = forward(info, config, cache)
+    rows, motions, closures = forward(info, config, cache)
     if config.offline_stitch:
         stitched, _ = stitch_rows(
-            [tuple(r) for r in rows.tolist()], list(motions), config, (info.width, info.height)
+            [tuple(r) for r in rows.tolist()], list(motions), config, (info.width, info.height), closures
         )
         rows = np.array(stitched, dtype=np.float64).reshape(-1, 7)
     return breakdown(info.name, read_rows(info.path / "gt" / "gt.txt", gt=True), rows[:, :6])

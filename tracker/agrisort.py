@@ -56,7 +56,11 @@ class AgriSORT(Tracker):
         cfg = self.config
         self.loops = (
             LoopCloser(
-                cfg.keyframe_spacing, cfg.loop_min_age_s, cfg.loop_check_s, min_inliers=cfg.loop_min_inliers
+                cfg.keyframe_spacing,
+                cfg.loop_min_age_s,
+                cfg.loop_check_s,
+                cfg.loop_min_inliers,
+                cfg.loop_min_overlap,
             )
             if cfg.loop_closure
             else None

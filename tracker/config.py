@@ -55,6 +55,9 @@ class TrackerConfig:
             such a registration (never applied unconfirmed). Its closures feed the offline alignment.
         loop_min_inliers: RANSAC inliers a loop closure needs.
         loop_check_s: Seconds between two registrations against old keyframes.
+        loop_min_overlap: Fraction of an old keyframe's view that must be predicted, and measured, in the
+            frame for a registration against it (a small overlap means a large change of viewpoint, whose
+            parallax no single transform fits).
         loop_min_age_s: A keyframe this many seconds old or older is a loop (a younger one the
             frame-to-frame chain covers).
         keyframe_spacing: A new keyframe where the view has moved this fraction of its width from every
@@ -101,6 +104,7 @@ class TrackerConfig:
     loop_closure: bool = False
     loop_min_inliers: int = 40
     loop_check_s: float = 0.5
+    loop_min_overlap: float = 0.6
     loop_min_age_s: float = 2.0
     keyframe_spacing: float = 0.33
     refine_motion: bool = False
@@ -125,7 +129,7 @@ class TrackerConfig:
             )
         if self.cmc_fallback not in ("identity", "last"):
             raise ConfigError(f"cmc_fallback must be 'identity' or 'last', got {self.cmc_fallback!r}")
-        for name in ("iou_threshold", "low_iou_threshold", "memory_iou", "min_visible"):
+        for name in ("iou_threshold", "low_iou_threshold", "memory_iou", "min_visible", "loop_min_overlap"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ConfigError(f"{name} must be in (0, 1], got {value}")

@@ -140,7 +140,7 @@ class LoopCloser:
     def __init__(
         self,
         spacing: float = 0.33,
-        min_age_s: float = 3.0,
+        min_age_s: float = 2.0,
         check_s: float = 0.5,
         min_inliers: int = 40,
         min_overlap: float = 0.6,
@@ -162,7 +162,7 @@ class LoopCloser:
         self.max_correction = max_correction
         self.ransac_px = ransac_px
         self.max_keyframes = max_keyframes
-        self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10)
+        self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10, nlevels=4)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.reset()
 

@@ -23,7 +23,7 @@ from agrisort_logs.mot import (
     write_results,
 )
 from agrisort_logs.recording.imagedecode import decode_encoded, flush_stderr
-from tracker import AgriSORT, BackfilledBox, Merge, TrackerConfig, Tracks
+from tracker import AgriSORT, BackfilledBox, Closure, Merge, TrackerConfig, Tracks
 from tracker.base import MotionSource
 from tracker.boxes import xyxy_to_xywh
 
@@ -74,7 +74,8 @@ class SequenceRun:
         motion: Every frame's camera motion, in frame order.
         tracks_before_stitching: Track IDs before the offline stitching pass.
         merges: The tracklets the stitching pass joined (which id became which).
-        stitch_seconds: Time spent stitching.
+        stitch_seconds: Time spent stitching (the row frame's global alignment included).
+        closures: The loop closures the tracker accepted (``config.loop_closure``), in frame order.
         output: The results file, when one was written.
     """
 
@@ -90,6 +91,7 @@ class SequenceRun:
     tracks_before_stitching: int = 0
     merges: list[Merge] = field(default_factory=list)
     stitch_seconds: float = 0.0
+    closures: list[Closure] = field(default_factory=list)
     output: Path | None = None
 
     @property
@@ -221,10 +223,11 @@ def track_sequence(
     run = SequenceRun(info.name)
     track_frames(tracker, iter_frames(info, run), dets, info, run, progress)
     run.tracks_before_stitching = run.tracks
+    run.closures = list(tracker.closures)
     if config.offline_stitch:
         t0 = time.perf_counter()
         run.rows, stitched = stitch_rows(
-            run.rows, [m.matrix for m in run.motion], config, (info.width, info.height), tracker.closures
+            run.rows, [m.matrix for m in run.motion], config, (info.width, info.height), run.closures
         )
         run.stitch_seconds = time.perf_counter() - t0
         run.tracks = stitched.tracks_after

@@ -66,12 +66,16 @@ def test_the_cached_forward_pass_is_reused_and_counts_as_the_tracker_does(
 ) -> None:
     info = read_sequence_info(demo_seq)
     config = TrackerConfig.preset("default")
-    rows, motions = vm.forward(info, config, tmp_path)
+    rows, motions, closures = vm.forward(info, config, tmp_path)
     (cached,) = (tmp_path / vm.forward_key(config)).glob("*.npz")
     stamp = cached.stat().st_mtime_ns
     again = vm.forward(info, replace(config, stitch_distance=0.5), tmp_path)
     assert cached.stat().st_mtime_ns == stamp and list(tmp_path.iterdir()) == [cached.parent]
     assert np.array_equal(again[0], rows) and np.array_equal(again[1], motions)
+    assert closures and [(c.keyframe, c.frame, c.inliers) for c in again[2]] == [
+        (c.keyframe, c.frame, c.inliers) for c in closures
+    ]
+    assert all(np.array_equal(a.matrix, b.matrix) for a, b in zip(again[2], closures, strict=True))
     assert motions.shape == (info.length, 3, 3) and rows.shape[1] == 7
     # stitched from the cache, the count is the one of a whole run of the tracker with its offline pass
     got = vm.explain(info, config, tmp_path)
