@@ -13,8 +13,8 @@ from tracker.config import TrackerConfig
 from tracker.errors import InputError
 from tracker.inputs import Detections, frame_input
 from tracker.kalman import BoxKalmanFilter
-from tracker.loops import Closure, LoopCloser, corrected_centres
-from tracker.reregister import map_offset
+from tracker.loops import Closure, LoopCloser
+from tracker.registration import Registration
 
 __all__ = ["AgriSORT"]
 
@@ -27,7 +27,7 @@ Image = NDArray[np.uint8]
 _EPS = 1e-6
 
 
-class AgriSORT(Tracker):
+class AgriSORT(Registration, Tracker):
     """The AgriSORT tracker.
 
     One Kalman filter per object on [xc, yc, w, h] with no velocity terms; the camera's
@@ -202,26 +202,6 @@ class AgriSORT(Tracker):
             self._close_loop(force=False)
         return frame_index, dt, cam, source
 
-    def _close_loop(self, force: bool) -> bool:
-        """Register this frame against an old keyframe where due; an accepted closure corrects the tracks.
-
-        Returns:
-            Whether a closure was accepted (every track's centre corrected by its share of the drift).
-        """
-        if self.loops is None or self._image is None:
-            return False
-        frame, scale = self._image
-
-        def prepare() -> tuple[Image, float]:
-            gray = self.estimator.prepare(frame)
-            return gray, frame.shape[1] / gray.shape[1] / scale
-
-        correction = self.loops.check(prepare, force)
-        if correction is None:
-            return False
-        self._kf.x[:, :2] = corrected_centres(self._kf.x[:, :2], self._since, correction)
-        return True
-
     def _associate(self, detections: Detections) -> tuple[IntArray, BoolArray]:
         """Match the predicted tracks to the detections, pass by pass.
 
@@ -269,44 +249,6 @@ class AgriSORT(Tracker):
                 (confirmed & (match_det < 0)).nonzero()[0], (det_free & high).nonzero()[0], cfg.memory_iou
             )
         return match_det, det_free
-
-    def _reregister(
-        self, remembered: BoolArray, in_view: BoolArray, t_boxes: FloatArray, free: FloatArray
-    ) -> None:
-        """Shift the remembered tracks by the drift that several of them in view agree on.
-
-        A loop closure on the remembered bunches (:func:`tracker.reregister.map_offset`); ``t_boxes`` is
-        updated in place.
-        """
-        seen = (remembered & in_view).nonzero()[0]
-        offset = map_offset(self._kf.x[seen], xyxy_to_cxcywh(free), self.config.reregister_support)
-        if offset is not None and self.loops is not None:  # a proposal: only the image may confirm it
-            if self._close_loop(force=True):
-                t_boxes[:] = cxcywh_to_xyxy(self._kf.x)
-                self.reregistrations += 1
-        elif offset is not None:
-            rows = remembered.nonzero()[0]
-            self._kf.shift(rows, offset)
-            t_boxes[rows] = cxcywh_to_xyxy(self._kf.x[rows])
-            self.reregistrations += 1
-
-    def _refine_motion(
-        self, first: IntArray, match_det: IntArray, t_boxes: FloatArray, d_boxes: FloatArray
-    ) -> None:
-        """Shift the unmatched tracks by the median residual of the reliable first-pass matches.
-
-        Reliable: confirmed and matched in the previous frame too; at least 3 are needed. The
-        shifted tracks' rows of ``t_boxes`` are updated in place.
-        """
-        kf, confirmed = self._kf, self._id > 0
-        reliable = first[confirmed[first] & (self._misses[first] == 0)]
-        if len(reliable) >= 3:
-            residual = np.median(
-                xyxy_to_cxcywh(d_boxes[match_det[reliable]])[:, :2] - kf.x[reliable, :2], axis=0
-            )
-            rest = (match_det < 0).nonzero()[0]
-            kf.shift(rest, residual)
-            t_boxes[rest] = cxcywh_to_xyxy(kf.x[rest])
 
     def _apply_matches(self, match_det: IntArray, dets: Detections, dt: float) -> NDArray[np.int64]:
         """Correct the matched tracks with their detections and count hits and misses.
