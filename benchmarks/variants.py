@@ -37,7 +37,7 @@ from agrisort_logs.pipeline.sequence import track_sequence  # noqa: E402
 from benchmarks.breakdown import Breakdown, breakdown, read_rows, variety  # noqa: E402
 from tracker import Closure, ConfigError, TrackerConfig  # noqa: E402
 
-STITCH_ONLY = ("offline_stitch", "stitch_distance", "stitch_size_ratio")
+STITCH_ONLY = ("offline_stitch", "stitch_distance", "stitch_size_ratio", "align_linear_prior")
 """Options that only the offline pass reads: changing them re-uses a cached forward pass."""
 
 FORWARD_CODE = (REPO / "agrisort_logs" / "mot.py", REPO / "agrisort_logs" / "pipeline" / "sequence.py")

@@ -75,6 +75,9 @@ class TrackerConfig:
             (:func:`tracker.stitch.stitch`); applied by ``track`` (the MOT-sequence runner).
         stitch_distance: Largest row-frame distance of two tracklets of one bunch, in box sizes.
         stitch_size_ratio: Largest ratio of their row-frame widths (and heights).
+        align_linear_prior: Before stitching, the walk is aligned with its loop closures
+            (:func:`tracker.posegraph.align_poses`); this weight keeps each frame's correction near a pure
+            shift (a residual of one pixel per unit of scale or rotation change times the image width).
     """
 
     fps: float = 30.0
@@ -114,6 +117,7 @@ class TrackerConfig:
     offline_stitch: bool = False
     stitch_distance: float = 1.0
     stitch_size_ratio: float = 2.0
+    align_linear_prior: float = 0.1
 
     def __post_init__(self) -> None:
         if self.fps <= 0:
@@ -143,6 +147,8 @@ class TrackerConfig:
             raise ConfigError("min_hits must be >= 1 and tentative_max_misses >= 0")
         if self.max_coast_s < 0 or self.memory_s < 0:
             raise ConfigError("max_coast_s and memory_s must be >= 0")
+        if not self.align_linear_prior > 0:
+            raise ConfigError(f"align_linear_prior must be > 0, got {self.align_linear_prior}")
         if self.stitch_distance <= 0 or self.stitch_size_ratio < 1:
             raise ConfigError("stitch_distance must be > 0 and stitch_size_ratio >= 1")
 

@@ -114,6 +114,17 @@ def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
     return float(ok.mean())
 
 
+def _overlap(key_to_frame: FloatArray, size: tuple[int, int]) -> float:
+    """How much two views of one size overlap: the larger of the shares of each inside the other.
+
+    A zoomed-in frame sees only a part of its keyframe's view, and all of itself inside that view.
+    """
+    grid = _UNIT_GRID * size
+    there = _inside(_apply(key_to_frame, grid), size)
+    back = _inside(_apply(np.asarray(np.linalg.inv(key_to_frame), np.float64), grid), size)
+    return max(there, back)
+
+
 class LoopCloser:
     """Keyframes and image-verified loop closures for one walk.
 
@@ -132,6 +143,7 @@ class LoopCloser:
         n_features: ORB features per keyframe or registered frame.
         ransac_px: RANSAC threshold in working-image pixels.
         max_keyframes: Keyframes kept at most (about 20 KB each).
+        work_width: The image given is halved until it is at most this wide before its features are found.
 
     Raises:
         ConfigError: A setting is out of range.
@@ -145,9 +157,10 @@ class LoopCloser:
         min_inliers: int = 40,
         min_overlap: float = 0.6,
         max_correction: float = 0.35,
-        n_features: int = 500,
+        n_features: int = 300,
         ransac_px: float = 2.0,
         max_keyframes: int = 20000,
+        work_width: int = 400,
     ) -> None:
         if spacing <= 0 or min_age_s < 0 or check_s < 0 or min_inliers < 6 or not 0 < min_overlap <= 1:
             raise ConfigError(
@@ -162,6 +175,7 @@ class LoopCloser:
         self.max_correction = max_correction
         self.ransac_px = ransac_px
         self.max_keyframes = max_keyframes
+        self.work_width = work_width
         self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10, nlevels=4)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.reset()
@@ -234,14 +248,12 @@ class LoopCloser:
         )
         if not near.any():
             return None
-        w, h = self._size
         to_frame = np.linalg.inv(self._pose)
-        grid = _UNIT_GRID * (w, h)
         best: tuple[float, _Keyframe, FloatArray] | None = None
         for i in np.flatnonzero(near):
             k = self._keyframes[int(i)]
             predicted = to_frame @ k.pose  # keyframe pixels -> this frame's
-            overlap = _inside(_apply(predicted, grid), self._size)
+            overlap = _overlap(predicted, self._size)
             if overlap >= self.min_overlap and (best is None or overlap > best[0]):
                 best = (overlap, k, predicted)
         return None if best is None else (best[1], best[2])
@@ -282,6 +294,9 @@ class LoopCloser:
         if image is None:
             return None
         gray, to_full = image
+        while gray.shape[1] > self.work_width:  # features at about half the motion's working width
+            gray = np.asarray(cv2.pyrDown(gray), np.uint8)
+            to_full *= 2.0
         if min(gray.shape[:2]) < 32:
             return None
         kps, desc = self._orb.detectAndCompute(gray, None)
@@ -345,7 +360,7 @@ class LoopCloser:
         scale = np.sqrt(abs(np.linalg.det(measured[:2, :2])))
         w, h = self._size
         grid = _UNIT_GRID * (w, h)
-        if not 0.5 <= scale <= 2.0 or _inside(_apply(measured, grid), self._size) < self.min_overlap:
+        if not 0.5 <= scale <= 2.0 or _overlap(measured, self._size) < self.min_overlap:
             self._reject("implausible transform")
             return None
         correction = measured @ np.linalg.inv(predicted)  # predicted positions -> measured ones

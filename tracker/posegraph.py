@@ -76,7 +76,7 @@ def align_poses(
     closure_weight: float = 1.0,
     max_residual_px: float = 8.0,
     max_nodes: int = 20000,
-    linear_prior: float = 10.0,
+    linear_prior: float = 0.1,
 ) -> Alignment:
     """Align a walk's chained poses with its loop closures.
 

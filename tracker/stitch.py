@@ -62,16 +62,21 @@ class RowFrame:
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
         self._to_row.append(inverse)
 
-    def align(self, closures: Sequence[Closure], closure_weight: float = 1.0) -> Alignment:
+    def align(self, closures: Sequence[Closure], linear_prior: float = 0.1) -> Alignment:
         """Align the walk with its loop closures (:func:`tracker.posegraph.align_poses`), in place.
 
         Every frame's transform to the row frame becomes the aligned one, so that stitching and the row
         positions see one consistent map. Call it once, after the last :meth:`add`.
 
+        Args:
+            closures: The walk's verified loop closures.
+            linear_prior: How strongly the corrections keep each frame's scale and rotation
+                (:func:`tracker.posegraph.align_poses`).
+
         Returns:
             What the alignment did (the closures used and dropped, its time).
         """
-        result = align_poses(self._to_row, closures, self._sizes, closure_weight)
+        result = align_poses(self._to_row, closures, self._sizes, linear_prior=linear_prior)
         self._to_row = result.poses
         if self._to_row:
             self._to_frame = np.asarray(np.linalg.inv(self._to_row[-1]), dtype=np.float64)

@@ -39,7 +39,7 @@ def stitch_rows(
     for m in motions:
         row.add(m, image_size)
     if closures:
-        row.align(closures)
+        row.align(closures, config.align_linear_prior)
     arr = np.array([r[:6] for r in rows], dtype=np.float64).reshape(-1, 6)
     scores = np.array([r[6] for r in rows], dtype=np.float64)
     matched = scores > 0

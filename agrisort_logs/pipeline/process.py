@@ -262,7 +262,7 @@ class _Run:
             t0 = time.perf_counter()
             cam.end()
             if cam.tracker.closures:  # one consistent row frame for the stitching and the row positions
-                cam.alignment = cam.row.align(cam.tracker.closures)
+                cam.alignment = cam.row.align(cam.tracker.closures, self.opts.config.align_linear_prior)
             cam.stitched = cam.held.stitch(self.opts.config)
             t1 = time.perf_counter()
             self.timings["stitch"] = self.timings.get("stitch", 0.0) + t1 - t0
