@@ -142,7 +142,7 @@ class LoopCloser:
         max_correction: Largest correction accepted, in image widths (mean over the frame).
         n_features: ORB features per keyframe or registered frame.
         ransac_px: RANSAC threshold in working-image pixels.
-        max_keyframes: Keyframes kept at most (about 20 KB each).
+        max_keyframes: Keyframes kept at most (about 12 KB each); beyond it the oldest is dropped.
         work_width: The image given is halved until it is at most this wide before its features are found.
 
     Raises:
@@ -159,7 +159,7 @@ class LoopCloser:
         max_correction: float = 0.35,
         n_features: int = 300,
         ransac_px: float = 2.0,
-        max_keyframes: int = 20000,
+        max_keyframes: int = 4000,
         work_width: int = 400,
     ) -> None:
         if spacing <= 0 or min_age_s < 0 or check_s < 0 or min_inliers < 6 or not 0 < min_overlap <= 1:

@@ -75,7 +75,7 @@ def align_poses(
     image_sizes: Sequence[tuple[float, float]],
     closure_weight: float = 1.0,
     max_residual_px: float = 8.0,
-    max_nodes: int = 20000,
+    max_nodes: int = 5000,
     linear_prior: float = 0.1,
 ) -> Alignment:
     """Align a walk's chained poses with its loop closures.
@@ -196,21 +196,17 @@ def _solve(
         rhs.append(-closure_weight * (a - b).ravel())
         spans.append((count, a, b, jk, jf))
         count += 2 * len(g)
-    # the first node is the row frame's origin; every correction's linear part is pulled to zero (see
-    # linear_prior), its translation faintly, which keeps the system regular where nothing constrains it
-    diag = np.tile([linear_prior**2, linear_prior**2, 1e-6, linear_prior**2, linear_prior**2, 1e-6], m)
-    prior = sp.diags(diag, format="csr")
+    # the first node is the row frame's origin (its columns dropped); every other correction's linear
+    # part is pulled to zero (see linear_prior), its translation faintly, which keeps the system regular
+    # where nothing constrains it
     jac = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count, 6 * m)
-    )
-    b_vec = np.concatenate(rhs)
-    lhs = (jac.T @ jac + prior).tolil()
-    for k in range(6):  # node 0 fixed
-        lhs[k, :] = 0.0
-        lhs[k, k] = 1.0
-    rhs_vec = jac.T @ b_vec
-    rhs_vec[:6] = 0.0
-    x = np.asarray(spsolve(lhs.tocsc(), rhs_vec), np.float64).reshape(m, 6)
+    )[:, 6:]
+    diag = np.tile([linear_prior**2, linear_prior**2, 1e-6, linear_prior**2, linear_prior**2, 1e-6], m - 1)
+    lhs = (jac.T @ jac + sp.diags(diag)).tocsc()
+    rhs_vec = jac.T @ np.concatenate(rhs)
+    x = np.zeros((m, 6))
+    x[1:] = np.asarray(spsolve(lhs, rhs_vec), np.float64).reshape(m - 1, 6)
     residual = []
     for _, a, b, jk, jf in spans:
         da = _points(_correction_matrix(x[jk], origin[jk], scale), a)

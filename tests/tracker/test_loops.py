@@ -176,3 +176,22 @@ def test_alignment_without_closures_changes_nothing() -> None:
 
 def test_the_paper_preset_keeps_no_keyframes() -> None:
     assert AgriSORT(TrackerConfig.preset("paper")).loops is None
+
+
+def test_a_long_walk_is_solved_on_every_stride_th_frame() -> None:
+    """3000 frames on 300 nodes: out 1500 frames, back 1500, 0.05 px of drift a frame on the way back;
+    closures every 100 frames of the way back; the frames between nodes take interpolated corrections."""
+    n = 3000
+    x = np.concatenate([np.arange(1500) * 4.0, (1499 - np.arange(1500)) * 4.0])
+    drift = np.concatenate([np.zeros(1500), np.arange(1500) * 0.05])
+    true = [_shift(v) for v in x]
+    chained = [_shift(v + d) for v, d in zip(x, drift, strict=True)]
+    closures = [
+        Closure(2999 - t, t, np.linalg.inv(true[t]) @ true[2999 - t], 100, 0.0) for t in range(1600, n, 100)
+    ]
+    out = align_poses(chained, closures, [(W, H)] * n, max_nodes=300)
+
+    def loop_error(poses: list[np.ndarray]) -> float:  # frame t against the frame of the way out there
+        return max(abs((p[0, 2] - poses[2999 - t][0, 2]) - (x[t] - x[2999 - t])) for t, p in enumerate(poses))
+
+    assert loop_error(chained) > 70.0 and loop_error(out.poses) < 6.0  # the turn itself has no closure
