@@ -39,6 +39,7 @@ from agrisort_logs.recording.mcaprecords import (
     inner_records,
     message_record,
     parse_record,
+    plausible_opcode,
 )
 from agrisort_logs.recording.mcapstream import McapStream
 from agrisort_logs.recording.model import Attachment, open_checked
@@ -88,15 +89,29 @@ class McapFileReader(McapStream):
         body = self.fh.read(length)
         try:
             header = parse_record(Header, body)
-            # profile and library are the whole record: a damaged length would misplace the data section
             profile_len = struct.unpack_from("<I", body, 0)[0]
             (library_len,) = struct.unpack_from("<I", body, 4 + profile_len)
-            if 8 + profile_len + library_len != length:
-                raise BadRecordError("header fields do not fill the header record")
+            if 8 + profile_len + library_len > length:
+                raise BadRecordError("header fields run past the header record")
+            # bytes after the fields are fields of a later version, to be ignored (the spec's Records);
+            # a damaged length instead misplaces the data section: the next record must then make sense
+            if 8 + profile_len + library_len < length and not self._record_starts(8 + 9 + length):
+                raise BadRecordError("no record where the header record ends")
         except (BadRecordError, struct.error) as err:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read") from err
         self.profile = str(getattr(header, "profile", ""))
         self.data_start = 8 + 9 + length
+
+    def _record_starts(self, offset: int) -> bool:
+        """True when a plausible record head (or the end of the file) is at ``offset``."""
+        if offset == self.size:
+            return True
+        self.fh.seek(offset)
+        head = self.fh.read(9)
+        if len(head) < 9:
+            return False
+        opcode, length = struct.unpack("<BQ", head)
+        return plausible_opcode(opcode) and length <= self.size - offset - 9
 
     def _read_summary(self) -> bool:
         if self.size < 8 + 9 + FOOTER_LEN + 8:

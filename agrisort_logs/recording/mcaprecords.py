@@ -130,8 +130,8 @@ def chunk_record(body: bytes, partial: bool) -> ChunkHead:
         pos += 8
     except (struct.error, UnicodeDecodeError) as err:
         raise BadRecordError("damaged chunk header") from err
-    if not partial and dlen != len(body) - pos:
-        raise BadRecordError("chunk data length does not match the record length")
+    if not partial and dlen > len(body) - pos:
+        raise BadRecordError("chunk data runs past the end of the chunk record")
     return ChunkHead(start, end, usize, crc, compression, memoryview(body)[pos : pos + dlen])
 
 
@@ -165,9 +165,11 @@ def attachment_record(body: bytes) -> Attachment:
     """
     try:
         rec = parse_record(Attachment, body)
-        (crc,) = struct.unpack_from("<I", body, len(body) - 4)
+        # the CRC follows the data (fields a later version adds may follow it) and covers what precedes it
+        end = 8 + 8 + 4 + len(rec.name.encode()) + 4 + len(rec.media_type.encode()) + 8 + len(rec.data)
+        (crc,) = struct.unpack_from("<I", body, end)
     except struct.error as err:
         raise BadRecordError("damaged attachment record") from err
-    if crc != 0 and zlib.crc32(body[:-4]) != crc:
+    if crc != 0 and zlib.crc32(body[:end]) != crc:
         raise BadRecordError("attachment CRC mismatch")
     return rec

@@ -154,7 +154,7 @@ class McapStream:
                     )
                 return
             if opcode in (OP_DATA_END, OP_FOOTER):
-                if length != (4 if opcode == OP_DATA_END else 20):
+                if length < (4 if opcode == OP_DATA_END else 20):  # longer: fields of a later version
                     self._note(pos, f"damaged record at byte {pos}; reading stopped there", True)
                 return
             if opcode in (OP_ATTACHMENT,):
