@@ -19,6 +19,7 @@ from pathlib import Path
 from mcap.records import Channel, ChunkIndex, Header, Metadata, Schema, Statistics
 
 from agrisort_logs.errors import RecordingError
+from agrisort_logs.recording.mcapindex import SECTION_NAMES, Tally, message_index_tally
 from agrisort_logs.recording.mcaprecords import (
     FOOTER_LEN,
     MAGIC,
@@ -136,8 +137,10 @@ class McapFileReader(McapStream):
         if summary_crc != 0 and zlib.crc32(foot[:-4], zlib.crc32(summary)) != summary_crc:
             return False
         stats: Statistics | None = None
+        kinds: set[int] = set()
         for opcode, body in inner_records(summary, partial=False):
             data = bytes(body)
+            kinds.add(opcode)
             if opcode == OP_SCHEMA:
                 schema = parse_record(Schema, data)
                 self.schemas[schema.id] = schema
@@ -153,6 +156,7 @@ class McapFileReader(McapStream):
                 (self.attachment_offsets if opcode == OP_ATTACHMENT_INDEX else self.metadata_offsets).append(
                     offset
                 )
+        self.summary_sections = [name for op, name in SECTION_NAMES.items() if op in kinds]
         if not self.chunk_indexes or not self.channels:
             # unchunked, or its channels only in the data section: an intact summary that gives no index
             self.summary_ok, self.summary_stats = True, stats
@@ -171,16 +175,66 @@ class McapFileReader(McapStream):
                     return False  # an unverified index that does not fit the file: stream it instead
                 # the summary's CRC holds, so the chunk is what is damaged
                 self.bad_chunks.add(ci.chunk_start_offset)
-        if stats is not None:
-            self.counts = dict(stats.channel_message_counts)
-            if stats.message_count:
-                self.time_range = (stats.message_start_time, stats.message_end_time)
-        if self.time_range is None:
-            self.time_range = (
-                min(ci.message_start_time for ci in self.chunk_indexes),
-                max(ci.message_end_time for ci in self.chunk_indexes),
-            )
+        self._tally(stats)
         return True
+
+    def _tally(self, stats: Statistics | None) -> None:
+        """Counts and time range from the message indexes, or the chunks; schemas and channels they hold.
+
+        The Statistics record is used only for the counts of chunks that have no message index, and only
+        where the summary names every schema and channel; otherwise those chunks are read.
+        """
+        tally, unindexed = Tally(), []
+        for ci in self.chunk_indexes:
+            if ci.chunk_start_offset in self.bad_chunks:
+                continue
+            one = message_index_tally(self.fh, self.size, ci)
+            if one is None:
+                unindexed.append(ci)
+            else:
+                tally.merge(one)
+        named = set(tally.counts) | (set(stats.channel_message_counts) if stats is not None else set())
+        missing = any(cid not in self.channels for cid in named) or any(
+            ch.schema_id != 0 and ch.schema_id not in self.schemas for ch in self.channels.values()
+        )
+        if missing:
+            unindexed_at = {ci.chunk_start_offset for ci in unindexed}
+            # a schema or channel only inside the chunks: read them all (counting only the unindexed ones)
+            for ci in self.chunk_indexes:
+                self._scan_chunk(ci, tally if ci.chunk_start_offset in unindexed_at else None)
+        elif unindexed and stats is None:
+            for ci in unindexed:
+                self._scan_chunk(ci, tally)
+        elif unindexed and stats is not None:
+            # no message index, but Statistics: its counts, and the chunk indexes' times (written per chunk)
+            tally = Tally()
+            for cid, n in stats.channel_message_counts.items():
+                tally.add(cid, n, 0, 0)
+            tally.first = min((ci.message_start_time for ci in self.chunk_indexes), default=None)
+            tally.last = max((ci.message_end_time for ci in self.chunk_indexes), default=None)
+            if not tally.counts:
+                tally.first = tally.last = None
+        self.counts, self.time_range = tally.counts, tally.time_range
+
+    def _scan_chunk(self, ci: ChunkIndex, tally: Tally | None) -> None:
+        """Take the schemas and channels of one chunk, and (into ``tally``) count its messages."""
+        if ci.chunk_start_offset in self.bad_chunks:
+            return
+        self.fh.seek(ci.chunk_start_offset + 9)
+        body = self.fh.read(ci.chunk_length - 9)
+        for opcode, rec in self._chunk_records(ci.chunk_start_offset, body, partial=False):
+            try:
+                if opcode == OP_SCHEMA:
+                    schema = parse_record(Schema, bytes(rec))
+                    self.schemas.setdefault(schema.id, schema)
+                elif opcode == OP_CHANNEL:
+                    channel = parse_record(Channel, bytes(rec))
+                    self.channels.setdefault(channel.id, channel)
+                elif opcode == OP_MESSAGE and tally is not None:
+                    channel_id, _seq, log_time, _pub, _data = message_record(rec)
+                    tally.add(channel_id, 1, log_time, log_time)
+            except BadRecordError:
+                continue  # the message pass notes what it cannot read
 
     def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         """(log_time, channel_id, sequence, publish_time, data) in log-time order."""

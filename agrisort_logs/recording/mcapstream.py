@@ -75,6 +75,8 @@ class McapStream:
         has_summary: The footer points at a summary section.
         summary_ok: That summary reads whole (its CRC holds, where it has one), though it has no chunk index.
         summary_stats: Its statistics record, when it has one.
+        summary_sections: The kinds of record the summary holds ("schemas", "statistics"...), as
+            :data:`~agrisort_logs.recording.mcapindex.SECTION_NAMES` names them; empty without a readable one.
         damage: What could not be read.
     """
 
@@ -94,6 +96,7 @@ class McapStream:
         self.has_summary = False
         self.summary_ok = False
         self.summary_stats: Statistics | None = None
+        self.summary_sections: list[str] = []
         self._chunked = False  # the scan met a chunk
         self._scattered = False  # the messages are further out of order than the window mends
 
