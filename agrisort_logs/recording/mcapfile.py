@@ -99,6 +99,11 @@ class McapRecording(Recording):
         return min(r[0] for r in ranges), max(r[1] for r in ranges)
 
     @property
+    def summary_sections(self) -> list[str] | None:
+        """The kinds of record the files' summaries hold, each named once (first file's order first)."""
+        return list(dict.fromkeys(name for f in self._files for name in f.summary_sections))
+
+    @property
     def chunk_compression(self) -> str | None:
         """The compression of the first file's first chunk (``""``: uncompressed; None: no chunk index)."""
         chunks = self._files[0].chunk_indexes

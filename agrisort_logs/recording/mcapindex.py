@@ -1,4 +1,4 @@
-"""What an indexed MCAP file holds, from its chunk and message indexes (or its chunks) rather than its Statistics.
+"""What an indexed MCAP file holds, from its chunk and message indexes (or its chunks), not its Statistics.
 
 The spec makes the Statistics record and the summary's repeated Schema and Channel records optional, and a
 writer may get them wrong (rosbag2's test files have a Statistics start time that no message has). So the

@@ -195,6 +195,11 @@ class Recording(ABC):
         return None
 
     @property
+    def summary_sections(self) -> list[str] | None:
+        """The kinds of record an MCAP summary holds ("schemas", "statistics"...); None for other formats."""
+        return None
+
+    @property
     @abstractmethod
     def topics(self) -> dict[int, TopicInfo]:
         """The topics, by id."""

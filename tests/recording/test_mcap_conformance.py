@@ -50,8 +50,13 @@ def _expected(mcap: Path) -> dict[str, Any]:
             )
         elif rec["type"] == "Message":
             messages.append(
-                (int(f["channel_id"]), int(f["sequence"]), int(f["log_time"]), int(f["publish_time"]),
-                 _bytes(f["data"]))
+                (
+                    int(f["channel_id"]),
+                    int(f["sequence"]),
+                    int(f["log_time"]),
+                    int(f["publish_time"]),
+                    _bytes(f["data"]),
+                )
             )
         elif rec["type"] == "Attachment":
             attachments.append(
@@ -78,7 +83,8 @@ def _check_file(mcap: Path, capsys: pytest.CaptureFixture[str]) -> None:
             sid: (s.name, s.encoding, bytes(s.data)) for sid, s in reader.schemas.items() if sid in used
         } == {sid: s for sid, s in want["schemas"].items() if sid in used}
         assert {
-            cid: (c.topic, c.message_encoding, c.schema_id, dict(c.metadata)) for cid, c in reader.channels.items()
+            cid: (c.topic, c.message_encoding, c.schema_id, dict(c.metadata))
+            for cid, c in reader.channels.items()
         } == want["channels"]
     finally:
         reader.fh.close()
@@ -114,6 +120,6 @@ def test_conformance_suite(group: str, capsys: pytest.CaptureFixture[str]) -> No
     for mcap in files:
         try:
             _check_file(mcap, capsys)
-        except Exception as err:  # noqa: BLE001 - collect every failing file, then report them all
+        except Exception as err:  # collect every failing file, then report them all
             failures.append(f"{mcap.name}: {type(err).__name__}: {str(err)[:300]}")
     assert not failures, f"{len(failures)} of {len(files)} files fail:\n" + "\n".join(failures)
