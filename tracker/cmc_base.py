@@ -18,6 +18,7 @@ __all__ = [
     "IdentityEstimator",
     "MotionEstimator",
     "check_frame",
+    "too_small",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -25,6 +26,14 @@ Image = NDArray[np.uint8]
 
 FIRST_FRAME = "first frame"  # the reason of the estimate with no previous frame
 OVEREXPOSED = "over-exposed frame"  # the reason of the estimate on a frame too bright to match
+
+
+def too_small(gray: Image, side: int) -> CameraMotion | None:
+    """A failed estimate where ``gray`` is under ``side`` pixels on a side (no feature fits), else None."""
+    h, w = gray.shape[:2]
+    if min(h, w) < side:
+        return CameraMotion.identity(f"frame too small for features ({w}x{h})")
+    return None
 
 
 def check_frame(frame: object) -> None:

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator
+from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator, too_small
 from tracker.errors import ConfigError
 
 __all__ = ["LKEstimator"]
@@ -153,6 +153,11 @@ class LKEstimator(MotionEstimator):
             self._pts = None
             self._guess = None
             return CameraMotion.identity(OVEREXPOSED)
+        small = too_small(gray, 3)  # the corner detector's 3x3 block
+        if small is not None:
+            self._pts = None
+            self._guess = None
+            return small
         pts = self._pts
         if pts is None or self.refresh_below >= 1.0 or len(pts) < self.refresh_below * self.max_corners:
             pts = self._corners(prev)

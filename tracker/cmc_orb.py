@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator
+from tracker.cmc_base import FIRST_FRAME, OVEREXPOSED, CameraMotion, MotionEstimator, too_small
 
 __all__ = ["ORBEstimator"]
 
@@ -38,6 +38,12 @@ class ORBEstimator(MotionEstimator):
         self._prev = None
 
     def _estimate_gray(self, gray: Image) -> CameraMotion:
+        # ORB finds no keypoint within its edge threshold of the border, and its pyramid cannot shrink
+        # an image one pixel high or wide (cv2.error): on a smaller frame there is nothing to match
+        small = too_small(gray, 2 * self._orb.getEdgeThreshold() + 1)
+        if small is not None:
+            self._prev = None
+            return small
         kps, desc = self._orb.detectAndCompute(gray, None)
         prev = self._prev
         if desc is None or len(kps) == 0:
