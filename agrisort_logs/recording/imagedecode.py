@@ -109,12 +109,17 @@ def _decode_compressed(img: ImageMessage, grey: bool, reduce: int) -> DecodedFra
 
 
 # What libjpeg (its warnings, JWRN_* in jerror.h), libpng and OpenCV's logger write to stderr while
-# decoding. libjpeg prints only its first warning of an image.
+# decoding. libjpeg prints only its first warning of an image. Each is a whole line of its own (after a
+# line end or at the start of what was read, and up to the next line end): another thread's line that
+# quotes one (the warning that an earlier frame was skipped, "... corrupt (libpng error: ...)") is not
+# this decode's complaint, and is passed on whole.
 _DECODER_LINE = re.compile(
-    rb"(Corrupt JPEG data: [^\n]*|Premature end of JPEG file|Invalid SOS parameters for sequential JPEG"
-    rb"|Inconsistent progression sequence [^\n]*|Application transferred too many scanlines"
-    rb"|Warning: unknown JFIF revision number [^\n]*|Unknown Adobe color transform code [^\n]*"
-    rb"|libpng (?:warning|error): [^\n]*|\[ ?(?:VERBOSE|DEBUG|INFO|WARN|ERROR|FATAL)[:\]][^\n]*)\n?"
+    rb"(?<![^\r\n])"
+    rb"(Corrupt JPEG data: [^\r\n]*|Premature end of JPEG file|Invalid SOS parameters for sequential JPEG"
+    rb"|Inconsistent progression sequence [^\r\n]*|Application transferred too many scanlines"
+    rb"|Warning: unknown JFIF revision number [^\r\n]*|Unknown Adobe color transform code [^\r\n]*"
+    rb"|libpng (?:warning|error): [^\r\n]*|\[ ?(?:VERBOSE|DEBUG|INFO|WARN|ERROR|FATAL)[:\]][^\r\n]*)"
+    rb"(?:\r?\n|\r|\Z)"
 )
 # Of those, the ones that do not mean the pixels are wrong.
 _HARMLESS = (b"Warning: unknown JFIF", b"Unknown Adobe", b"libpng warning", b"[")
