@@ -21,8 +21,10 @@ from mcap.records import Attachment
 
 __all__ = [
     "FOOTER_LEN",
+    "INFLATION_FLOOR",
     "MAGIC",
     "MAX_CHUNK",
+    "MAX_INFLATION",
     "OP_ATTACHMENT",
     "OP_ATTACHMENT_INDEX",
     "OP_CHANNEL",
@@ -41,10 +43,12 @@ __all__ = [
     "attachment_record",
     "chunk_record",
     "decompress_chunk",
+    "inflation_bound",
     "inner_records",
     "message_record",
     "parse_record",
     "plausible_opcode",
+    "records_end",
 ]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -55,6 +59,10 @@ FOOTER_LEN = 1 + 8 + 20
 """Length of the footer record: opcode, length, summary start, summary offset start, summary CRC."""
 MAX_CHUNK = 1 << 32
 """Longest chunk record believed; a longer length is damage."""
+MAX_INFLATION = 256
+"""How many times its compressed size a chunk may declare (zstd and lz4 reach ~10x on real recordings)."""
+INFLATION_FLOOR = 64 << 20
+"""A chunk may always declare this much (a small chunk of blank frames compresses far more than 256x)."""
 
 
 def plausible_opcode(opcode: int) -> bool:
@@ -87,6 +95,29 @@ def message_record(body: bytes | memoryview) -> tuple[int, int, int, int, bytes]
         raise BadRecordError("message record shorter than its header")
     channel_id, sequence, log_time, publish_time = struct.unpack_from("<HIQQ", body, 0)
     return channel_id, sequence, log_time, publish_time, bytes(body[22:])
+
+
+def records_end(data: bytes | memoryview, partial: bool) -> int:
+    """Where the whole records of a chunk's (decompressed) data end, checked without keeping any.
+
+    Raises:
+        BadRecordError: (unless ``partial``, which stops quietly there) a record is cut short or of no kind.
+    """
+    pos, end = 0, len(data)
+    unpack = struct.Struct("<BQ").unpack_from
+    while pos < end:
+        if end - pos < 9:
+            if partial:
+                return pos
+            raise BadRecordError("chunk data ends inside a record header")
+        opcode, length = unpack(data, pos)
+        if length > end - pos - 9 or not plausible_opcode(opcode):
+            if partial:
+                return pos
+            what = "runs past the end of its chunk" if plausible_opcode(opcode) else f"has no kind ({opcode})"
+            raise BadRecordError(f"a record {what}")
+        pos += 9 + length
+    return pos
 
 
 def inner_records(data: bytes | memoryview, partial: bool) -> Iterator[tuple[int, memoryview]]:
@@ -135,22 +166,47 @@ def chunk_record(body: bytes, partial: bool) -> ChunkHead:
     return ChunkHead(start, end, usize, crc, compression, memoryview(body)[pos : pos + dlen])
 
 
+def inflation_bound(compressed: int) -> int:
+    """The most bytes a chunk of ``compressed`` bytes may declare: :data:`MAX_INFLATION` times, or a floor."""
+    return max(INFLATION_FLOOR, MAX_INFLATION * compressed)
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):.1f} MiB" if n >= 1 << 20 else f"{n} bytes"
+
+
 def decompress_chunk(head: ChunkHead, partial: bool) -> bytes | memoryview:
-    """A chunk's records, decompressed and (unless ``partial``) checked for size and CRC."""
+    """A chunk's records, decompressed and (unless ``partial``) checked for size and CRC.
+
+    A chunk that declares more than :func:`inflation_bound` allows is refused before anything is
+    inflated, and none is inflated past its declared size: a few kilobytes that claim (and inflate to)
+    gigabytes are a decompression bomb, or damage.
+
+    Raises:
+        BadRecordError: The chunk is damaged, implausible, or does not decompress.
+    """
+    size = head.uncompressed_size
+    if head.compression and size > inflation_bound(len(head.data)):
+        raise BadRecordError(
+            f"it declares {_mib(size)} of records from {_mib(len(head.data))} compressed, more than"
+            f" {MAX_INFLATION}x (a decompression bomb, or damage)"
+        )
     try:
         if head.compression == "":
             data = head.data
         elif head.compression == "zstd":
-            data = zstandard.ZstdDecompressor().decompressobj().decompress(head.data)
+            reader = zstandard.ZstdDecompressor().stream_reader(head.data, read_across_frames=True)
+            data = reader.read(size + 1)
         elif head.compression == "lz4":
-            decomp = lz4.frame.LZ4FrameDecompressor()
-            data = decomp.decompress(head.data)
+            data = lz4.frame.LZ4FrameDecompressor().decompress(head.data, max_length=size + 1)
         else:
             raise BadRecordError(f"unknown chunk compression {head.compression!r}")
     except (zstandard.ZstdError, RuntimeError, ValueError, OSError) as err:
         raise BadRecordError(f"chunk does not decompress ({head.compression})") from err
+    if len(data) > size:
+        raise BadRecordError(f"chunk inflates past the {_mib(size)} it declares")
     if not partial:
-        if len(data) != head.uncompressed_size:
+        if len(data) != size:
             raise BadRecordError("chunk decompresses to the wrong size")
         if head.crc != 0 and zlib.crc32(data) != head.crc:
             raise BadRecordError("chunk CRC mismatch")

@@ -37,6 +37,7 @@ from agrisort_logs.recording.mcaprecords import (
     message_record,
     parse_record,
     plausible_opcode,
+    records_end,
 )
 from agrisort_logs.recording.model import REORDER_WINDOW, Damage, RawMessage, in_time_order
 
@@ -109,11 +110,11 @@ class McapStream:
         try:
             head = chunk_record(body, partial)
             data = decompress_chunk(head, partial)
-            records = list(inner_records(data, partial))
+            end = records_end(data, partial)  # all or none of a chunk: checked first, listed never
         except BadRecordError as err:
             self._note(offset, f"chunk at byte {offset} skipped: {err}", partial)
             return
-        yield from records
+        yield from inner_records(memoryview(data)[:end], partial=False)
 
     def _walk(self) -> Iterator[tuple[int, int, memoryview]]:
         """(offset, opcode, body) of every record of the data section in file order, chunks opened.
