@@ -14,7 +14,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from recordings import COMPRESSED, DETECTIONS_TYPE, McapTopic, compressed_image_cdr, detections_cdr, write_mcap
+from recordings import (
+    COMPRESSED,
+    DETECTIONS_TYPE,
+    McapTopic,
+    compressed_image_cdr,
+    detections_cdr,
+    write_mcap,
+)
 
 from agrisort_logs.cli import main
 from agrisort_logs.rosmsgs import make_typestore
