@@ -224,13 +224,7 @@ class McapFileReader(McapStream):
         body = self.fh.read(ci.chunk_length - 9)
         for opcode, rec in self._chunk_records(ci.chunk_start_offset, body, partial=False):
             try:
-                if opcode == OP_SCHEMA:
-                    schema = parse_record(Schema, bytes(rec))
-                    self.schemas.setdefault(schema.id, schema)
-                elif opcode == OP_CHANNEL:
-                    channel = parse_record(Channel, bytes(rec))
-                    self.channels.setdefault(channel.id, channel)
-                elif opcode == OP_MESSAGE and tally is not None:
+                if not self._take_definition(opcode, rec) and opcode == OP_MESSAGE and tally is not None:
                     channel_id, _seq, log_time, _pub, _data = message_record(rec)
                     tally.add(channel_id, 1, log_time, log_time)
             except BadRecordError:

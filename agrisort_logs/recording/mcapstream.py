@@ -101,6 +101,22 @@ class McapStream:
         self._chunked = False  # the scan met a chunk
         self._scattered = False  # the messages are further out of order than the window mends
 
+    def _take_definition(self, opcode: int, body: bytes | memoryview) -> bool:
+        """Keep a Schema or Channel record (the first of an id); False for other kinds.
+
+        Raises:
+            BadRecordError: The record is damaged.
+        """
+        if opcode == OP_SCHEMA:
+            schema = parse_record(Schema, bytes(body))
+            self.schemas.setdefault(schema.id, schema)
+        elif opcode == OP_CHANNEL:
+            channel = parse_record(Channel, bytes(body))
+            self.channels.setdefault(channel.id, channel)
+        else:
+            return False
+        return True
+
     def _note(self, offset: int, reason: str, truncated: bool) -> None:
         if all(d.offset != offset for d in self.damage):
             self.damage.append(Damage(offset, reason, truncated))
@@ -201,13 +217,9 @@ class McapStream:
         order = _OrderCheck()
         for offset, opcode, body in self._walk():
             try:
-                if opcode == OP_SCHEMA:
-                    schema = parse_record(Schema, bytes(body))
-                    self.schemas.setdefault(schema.id, schema)
-                elif opcode == OP_CHANNEL:
-                    channel = parse_record(Channel, bytes(body))
-                    self.channels.setdefault(channel.id, channel)
-                elif opcode == OP_MESSAGE:
+                if self._take_definition(opcode, body):
+                    continue
+                if opcode == OP_MESSAGE:
                     channel_id, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
                     if channel_id in self.channels:
                         self.counts[channel_id] = self.counts.get(channel_id, 0) + 1

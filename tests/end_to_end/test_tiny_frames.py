@@ -8,12 +8,11 @@ one-pixel frame is a failed estimate, whatever the estimator.
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from corrupt_images import bad_png_crc, png
 from recordings import (
     COMPRESSED,
     DETECTIONS_TYPE,
@@ -29,22 +28,10 @@ from agrisort_logs.rosmsgs import make_typestore
 START = 1_000_000_000
 
 
-def _png(seed: int) -> bytes:
-    return bytes(cv2.imencode(".png", np.random.default_rng(seed).integers(0, 256, (1, 1, 3), np.uint8))[1])
-
-
-def _bad_crc(data: bytes) -> bytes:
-    b = bytearray(data)
-    i = b.find(b"IDAT")
-    (n,) = struct.unpack(">I", b[i - 4 : i])
-    b[i + 4 + n] ^= 0xFF
-    return bytes(b)
-
-
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     store = make_typestore(2)
-    frames = [_png(0), _bad_crc(_png(1)), _png(2)]
+    frames = [png(1, 1, 0), bad_png_crc(png(1, 1, 1)), png(1, 1, 2)]
     stamps = [START + k * 100_000_000 for k in range(len(frames))]
     none = np.zeros((0, 4))
     msgs = [(1, t, detections_cdr(store, t, none, np.zeros(0))) for t in stamps]

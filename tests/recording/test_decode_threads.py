@@ -11,7 +11,6 @@ with the skips logged to stderr: every run must skip exactly the corrupt frames,
 from __future__ import annotations
 
 import logging
-import struct
 import sys
 from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -19,6 +18,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import cv2
 import numpy as np
 import pytest
+from corrupt_images import bad_png_crc, png
 
 from agrisort_logs.errors import FrameError
 from agrisort_logs.pipeline.decode import decode_for_tracking
@@ -27,24 +27,10 @@ from agrisort_logs.recording.images import DecodedFrame, ImageMessage
 RUNS = 25
 
 
-def _png(h: int, w: int, seed: int) -> bytes:
-    img = np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
-    return bytes(cv2.imencode(".png", img)[1])
-
-
 def _jpeg(seed: int) -> bytes:
     rng = np.random.default_rng(seed)
     img = cv2.GaussianBlur(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8), (7, 7), 0)
     return bytes(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1])
-
-
-def _bad_png_crc(data: bytes) -> bytes:
-    """The PNG with its IDAT chunk's CRC flipped: libpng says ``IDAT: CRC error``."""
-    b = bytearray(data)
-    i = b.find(b"IDAT")
-    (n,) = struct.unpack(">I", b[i - 4 : i])
-    b[i + 4 + n] ^= 0xFF
-    return bytes(b)
 
 
 def _bad_jpeg(data: bytes) -> bytes:
@@ -60,13 +46,13 @@ def _frames() -> list[tuple[bytes, bool]]:
     frames = []
     for k in range(6):
         frames += [
-            (_png(1, 1, k), False),
-            (_bad_png_crc(_png(1, 1, 100 + k)), True),
-            (_png(1, 1, 200 + k), False),
+            (png(1, 1, k), False),
+            (bad_png_crc(png(1, 1, 100 + k)), True),
+            (png(1, 1, 200 + k), False),
             (_jpeg(k), False),
             (_bad_jpeg(_jpeg(300 + k)), True),
-            (_png(48, 64, k), False),
-            (_bad_png_crc(_png(48, 64, 400 + k)), True),
+            (png(48, 64, k), False),
+            (bad_png_crc(png(48, 64, 400 + k)), True),
             (_jpeg(500 + k), False),
         ]
     return frames
