@@ -157,8 +157,8 @@ class McapFileReader(McapStream):
                     offset
                 )
         self.summary_sections = [name for op, name in SECTION_NAMES.items() if op in kinds]
-        if not self.chunk_indexes or not self.channels:
-            # unchunked, or its channels only in the data section: an intact summary that gives no index
+        if not self.chunk_indexes:
+            # unchunked: an intact summary that gives no index
             self.summary_ok, self.summary_stats = True, stats
             return False
         for ci in self.chunk_indexes:
@@ -175,14 +175,20 @@ class McapFileReader(McapStream):
                     return False  # an unverified index that does not fit the file: stream it instead
                 # the summary's CRC holds, so the chunk is what is damaged
                 self.bad_chunks.add(ci.chunk_start_offset)
-        self._tally(stats)
+        if not self._tally(stats):
+            # channels neither in the summary nor in the chunks (in the data section between them)
+            self.summary_ok, self.summary_stats = True, stats
+            return False
         return True
 
-    def _tally(self, stats: Statistics | None) -> None:
+    def _tally(self, stats: Statistics | None) -> bool:
         """Counts and time range from the message indexes, or the chunks; schemas and channels they hold.
 
         The Statistics record is used only for the counts of chunks that have no message index, and only
         where the summary names every schema and channel; otherwise those chunks are read.
+
+        Returns:
+            False where some counted message's channel is still unknown (or no channel is known at all).
         """
         tally, unindexed = Tally(), []
         for ci in self.chunk_indexes:
@@ -215,6 +221,7 @@ class McapFileReader(McapStream):
             if not tally.counts:
                 tally.first = tally.last = None
         self.counts, self.time_range = tally.counts, tally.time_range
+        return bool(self.channels) and all(cid in self.channels for cid in tally.counts)
 
     def _scan_chunk(self, ci: ChunkIndex, tally: Tally | None) -> None:
         """Take the schemas and channels of one chunk, and (into ``tally``) count its messages."""

@@ -149,3 +149,22 @@ def test_mcap_channels_of_one_topic_are_one_row(tmp_path: Path, capsys: pytest.C
             w.add_message(w.register_channel("/mixed", "json", sid), t, b"{}", t)
         w.finish()
     assert _rows(_inspect(path, capsys)) == {"/mixed": ("pkg/msg/A | pkg/msg/B", 2)}
+
+
+def test_channels_only_in_the_chunks_are_read_through_the_index(tmp_path: Path) -> None:
+    """Without the summary's channels, the chunk index still gives the messages in log-time order."""
+    path = tmp_path / "reversed.mcap"
+    n = 2000  # further out of order than the window a read from the start mends
+    with path.open("wb") as fh:
+        w = Writer(fh, chunk_size=4096, repeat_channels=False, repeat_schemas=False)
+        w.start()
+        cid = w.register_channel("/late", "json", w.register_schema("pkg/T", "jsonschema", b"{}"))
+        for i in range(n):
+            w.add_message(cid, (n - i) * 1_000, b"{}", 0, sequence=i)
+        w.finish()
+    with open_recording(path) as rec:
+        assert rec.indexed  # type: ignore[attr-defined]
+        assert [(t.topic, t.msgtype, t.count) for t in rec.topics.values()] == [("/late", "pkg/msg/T", n)]
+        times = [m.log_time for m in rec.messages()]
+    assert times == sorted(times) and len(times) == n
+    assert rec.time_range == (1_000, n * 1_000)
