@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,6 +15,11 @@ from agrisort_logs.errors import RecordingError
 from agrisort_logs.recording.model import Damage, RawMessage, Recording, TopicInfo, normalise_type
 
 __all__ = ["Ros1BagRecording"]
+
+
+_READER_ERRORS = (Ros1ReaderError, OSError, ValueError, KeyError, struct.error, AssertionError)
+"""What rosbags' ROS 1 reader raises on a damaged bag: its own error, and on a damaged index record a
+``struct.error`` or its own ``assert`` of a record's size."""
 
 
 def _topic(conn: Connection) -> TopicInfo:
@@ -58,7 +64,7 @@ class Ros1BagRecording(Recording):
         try:
             self._reader = Ros1Reader(path)
             self._reader.open()
-        except (Ros1ReaderError, OSError, ValueError, KeyError) as err:
+        except _READER_ERRORS as err:
             hint = (
                 "the bag has no index (cut off mid-write?): run `rosbag reindex` on a copy"
                 if "reindex" in str(err)
@@ -89,7 +95,7 @@ class Ros1BagRecording(Recording):
         try:
             for conn, stamp, data in self._reader.messages(connections=conns):
                 yield RawMessage(conn.id, int(stamp), int(stamp), 0, bytes(data))
-        except (Ros1ReaderError, OSError, ValueError, KeyError) as err:
+        except _READER_ERRORS as err:
             self.damage.append(Damage(-1, f"reading stopped at a damaged part: {err}", False))
 
     def close(self) -> None:
