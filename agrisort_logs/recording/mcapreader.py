@@ -208,18 +208,14 @@ class McapFileReader(McapStream):
             # a schema or channel only inside the chunks: read them all (counting only the unindexed ones)
             for ci in self.chunk_indexes:
                 self._scan_chunk(ci, tally if ci.chunk_start_offset in unindexed_at else None)
-        elif unindexed and stats is None:
+        elif unindexed and (stats is None or not _stats_fit(stats, self.chunk_indexes)):
             for ci in unindexed:
                 self._scan_chunk(ci, tally)
         elif unindexed and stats is not None:
-            # no message index, but Statistics: its counts, and the chunk indexes' times (written per chunk)
+            # no message index, but Statistics that agree with the chunk indexes: its counts and times
             tally = Tally()
             for cid, n in stats.channel_message_counts.items():
-                tally.add(cid, n, 0, 0)
-            tally.first = min((ci.message_start_time for ci in self.chunk_indexes), default=None)
-            tally.last = max((ci.message_end_time for ci in self.chunk_indexes), default=None)
-            if not tally.counts:
-                tally.first = tally.last = None
+                tally.add(cid, n, stats.message_start_time, stats.message_end_time)
         self.counts, self.time_range = tally.counts, tally.time_range
         return bool(self.channels) and all(cid in self.channels for cid in tally.counts)
 
@@ -322,3 +318,19 @@ class McapFileReader(McapStream):
             self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
             return None
         return str(rec.name), dict(rec.metadata)
+
+
+def _stats_fit(stats: Statistics, chunk_indexes: list[ChunkIndex]) -> bool:
+    """True when a Statistics record agrees with the chunk indexes.
+
+    Its chunk count, its message count summed per channel, and its time range the chunks' (which the
+    same writer took from the messages).
+    """
+    summed = sum(stats.channel_message_counts.values())
+    if stats.chunk_count != len(chunk_indexes) or stats.message_count != summed:
+        return False
+    if not stats.message_count:
+        return True
+    first = min(ci.message_start_time for ci in chunk_indexes)
+    last = max(ci.message_end_time for ci in chunk_indexes)
+    return (stats.message_start_time, stats.message_end_time) == (first, last)

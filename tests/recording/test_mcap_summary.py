@@ -99,10 +99,11 @@ def _patch_statistics_start(path: Path, start: int) -> None:
     path.write_bytes(bytes(data))
 
 
+@pytest.mark.parametrize("index", [IndexType.ALL, IndexType.CHUNK], ids=["message-index", "chunk-index-only"])
 def test_a_statistics_start_time_no_message_has_is_not_reported(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], index: IndexType
 ) -> None:
-    path = _write(tmp_path / "a.mcap")
+    path = _write(tmp_path / "a.mcap", index_types=index)
     _patch_statistics_start(path, 2_000)  # what rosbag2's writer left: later than the first message
     report = _inspect(path, capsys)
     assert (report["start_ns"], report["end_ns"]) == (1_000, 9_000)
