@@ -101,7 +101,7 @@ def records_end(data: bytes | memoryview, partial: bool) -> int:
     """Where the whole records of a chunk's (decompressed) data end, checked without keeping any.
 
     Raises:
-        BadRecordError: (unless ``partial``, which stops quietly there) a record is cut short or of no kind.
+        BadRecordError: (unless ``partial``, which stops quietly there) a record is cut short or of kind 0.
     """
     pos, end = 0, len(data)
     unpack = struct.Struct("<BQ").unpack_from
@@ -111,10 +111,10 @@ def records_end(data: bytes | memoryview, partial: bool) -> int:
                 return pos
             raise BadRecordError("chunk data ends inside a record header")
         opcode, length = unpack(data, pos)
-        if length > end - pos - 9 or not plausible_opcode(opcode):
+        if length > end - pos - 9 or opcode == 0:  # 0x00 is no record kind (a later one is to be skipped)
             if partial:
                 return pos
-            what = "runs past the end of its chunk" if plausible_opcode(opcode) else f"has no kind ({opcode})"
+            what = f"has no kind ({opcode})" if opcode == 0 else "runs past the end of its chunk"
             raise BadRecordError(f"a record {what}")
         pos += 9 + length
     return pos
