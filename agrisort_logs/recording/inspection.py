@@ -47,7 +47,8 @@ class InspectReport:
     truncated: bool = False
     damage: list[str] = field(default_factory=list)
     summary_sections: list[str] | None = None
-    """An MCAP's summary sections ("schemas", "channels", "statistics"...; [] for none); None for bags."""
+    """An MCAP's summary sections ("schemas", "channels", "statistics"...; [] for none, ["damaged"]); None
+    for bags."""
 
     def to_json(self) -> str:
         """The report as JSON."""

@@ -77,7 +77,8 @@ class McapStream:
         summary_ok: That summary reads whole (its CRC holds, where it has one), though it has no chunk index.
         summary_stats: Its statistics record, when it has one.
         summary_sections: The kinds of record the summary holds ("schemas", "statistics"...), as
-            :data:`~agrisort_logs.recording.mcapindex.SECTION_NAMES` names them; empty without a readable one.
+            :data:`~agrisort_logs.recording.mcapindex.SECTION_NAMES` names them; empty without one,
+            ``["damaged"]`` where it cannot be used.
         damage: What could not be read.
     """
 
@@ -207,6 +208,7 @@ class McapStream:
             )
         elif self.has_summary and not self.summary_ok:
             # a summary that fails its CRC or does not fit the file: the file is damaged somewhere
+            self.summary_sections = ["damaged"]
             self._note(
                 self.size,
                 "the summary section is damaged or does not fit the file; read from the start",

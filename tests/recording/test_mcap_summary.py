@@ -169,3 +169,15 @@ def test_channels_only_in_the_chunks_are_read_through_the_index(tmp_path: Path) 
         times = [m.log_time for m in rec.messages()]
     assert times == sorted(times) and len(times) == n
     assert rec.time_range == (1_000, n * 1_000)
+
+
+def test_a_damaged_summary_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path / "a.mcap")
+    data = bytearray(path.read_bytes())
+    (summary_start,) = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)
+    data[summary_start + 12] ^= 0xFF  # inside the summary's first record: its CRC fails
+    path.write_bytes(bytes(data))
+    report = _inspect(path, capsys)
+    assert report["summary_sections"] == ["damaged"]
+    assert _rows(report) == {"/things": ("pkg/msg/Thing", 5), "/text": ("", 1)}  # read from the start
+    assert report["truncated"]
