@@ -19,6 +19,7 @@ from pathlib import Path
 from mcap.records import Channel, ChunkIndex, Header, Metadata, Schema, Statistics
 
 from agrisort_logs.errors import RecordingError
+from agrisort_logs.recording.mcapindex import SECTION_NAMES, Tally, message_index_tally
 from agrisort_logs.recording.mcaprecords import (
     FOOTER_LEN,
     MAGIC,
@@ -39,6 +40,7 @@ from agrisort_logs.recording.mcaprecords import (
     inner_records,
     message_record,
     parse_record,
+    plausible_opcode,
 )
 from agrisort_logs.recording.mcapstream import McapStream
 from agrisort_logs.recording.model import Attachment, open_checked
@@ -88,15 +90,29 @@ class McapFileReader(McapStream):
         body = self.fh.read(length)
         try:
             header = parse_record(Header, body)
-            # profile and library are the whole record: a damaged length would misplace the data section
             profile_len = struct.unpack_from("<I", body, 0)[0]
             (library_len,) = struct.unpack_from("<I", body, 4 + profile_len)
-            if 8 + profile_len + library_len != length:
-                raise BadRecordError("header fields do not fill the header record")
+            if 8 + profile_len + library_len > length:
+                raise BadRecordError("header fields run past the header record")
+            # bytes after the fields are fields of a later version, to be ignored (the spec's Records);
+            # a damaged length instead misplaces the data section: the next record must then make sense
+            if 8 + profile_len + library_len < length and not self._record_starts(8 + 9 + length):
+                raise BadRecordError("no record where the header record ends")
         except (BadRecordError, struct.error) as err:
             raise RecordingError(f"{self.path}: damaged MCAP header record; the file cannot be read") from err
         self.profile = str(getattr(header, "profile", ""))
         self.data_start = 8 + 9 + length
+
+    def _record_starts(self, offset: int) -> bool:
+        """True when a plausible record head (or the end of the file) is at ``offset``."""
+        if offset == self.size:
+            return True
+        self.fh.seek(offset)
+        head = self.fh.read(9)
+        if len(head) < 9:
+            return False
+        opcode, length = struct.unpack("<BQ", head)
+        return plausible_opcode(opcode) and length <= self.size - offset - 9
 
     def _read_summary(self) -> bool:
         if self.size < 8 + 9 + FOOTER_LEN + 8:
@@ -121,8 +137,10 @@ class McapFileReader(McapStream):
         if summary_crc != 0 and zlib.crc32(foot[:-4], zlib.crc32(summary)) != summary_crc:
             return False
         stats: Statistics | None = None
+        kinds: set[int] = set()
         for opcode, body in inner_records(summary, partial=False):
             data = bytes(body)
+            kinds.add(opcode)
             if opcode == OP_SCHEMA:
                 schema = parse_record(Schema, data)
                 self.schemas[schema.id] = schema
@@ -138,8 +156,9 @@ class McapFileReader(McapStream):
                 (self.attachment_offsets if opcode == OP_ATTACHMENT_INDEX else self.metadata_offsets).append(
                     offset
                 )
-        if not self.chunk_indexes or not self.channels:
-            # unchunked, or its channels only in the data section: an intact summary that gives no index
+        self.summary_sections = [name for op, name in SECTION_NAMES.items() if op in kinds]
+        if not self.chunk_indexes:
+            # unchunked: an intact summary that gives no index
             self.summary_ok, self.summary_stats = True, stats
             return False
         for ci in self.chunk_indexes:
@@ -156,16 +175,63 @@ class McapFileReader(McapStream):
                     return False  # an unverified index that does not fit the file: stream it instead
                 # the summary's CRC holds, so the chunk is what is damaged
                 self.bad_chunks.add(ci.chunk_start_offset)
-        if stats is not None:
-            self.counts = dict(stats.channel_message_counts)
-            if stats.message_count:
-                self.time_range = (stats.message_start_time, stats.message_end_time)
-        if self.time_range is None:
-            self.time_range = (
-                min(ci.message_start_time for ci in self.chunk_indexes),
-                max(ci.message_end_time for ci in self.chunk_indexes),
-            )
+        if not self._tally(stats):
+            # channels neither in the summary nor in the chunks (in the data section between them)
+            self.summary_ok, self.summary_stats = True, stats
+            return False
         return True
+
+    def _tally(self, stats: Statistics | None) -> bool:
+        """Counts and time range from the message indexes, or the chunks; schemas and channels they hold.
+
+        The Statistics record is used only for the counts of chunks that have no message index, and only
+        where the summary names every schema and channel; otherwise those chunks are read.
+
+        Returns:
+            False where some counted message's channel is still unknown (or no channel is known at all).
+        """
+        tally, unindexed = Tally(), []
+        for ci in self.chunk_indexes:
+            if ci.chunk_start_offset in self.bad_chunks:
+                continue
+            one = message_index_tally(self.fh, self.size, ci)
+            if one is None:
+                unindexed.append(ci)
+            else:
+                tally.merge(one)
+        named = set(tally.counts) | (set(stats.channel_message_counts) if stats is not None else set())
+        missing = any(cid not in self.channels for cid in named) or any(
+            ch.schema_id != 0 and ch.schema_id not in self.schemas for ch in self.channels.values()
+        )
+        if missing:
+            unindexed_at = {ci.chunk_start_offset for ci in unindexed}
+            # a schema or channel only inside the chunks: read them all (counting only the unindexed ones)
+            for ci in self.chunk_indexes:
+                self._scan_chunk(ci, tally if ci.chunk_start_offset in unindexed_at else None)
+        elif unindexed and (stats is None or not _stats_fit(stats, self.chunk_indexes)):
+            for ci in unindexed:
+                self._scan_chunk(ci, tally)
+        elif unindexed and stats is not None:
+            # no message index, but Statistics that agree with the chunk indexes: its counts and times
+            tally = Tally()
+            for cid, n in stats.channel_message_counts.items():
+                tally.add(cid, n, stats.message_start_time, stats.message_end_time)
+        self.counts, self.time_range = tally.counts, tally.time_range
+        return bool(self.channels) and all(cid in self.channels for cid in tally.counts)
+
+    def _scan_chunk(self, ci: ChunkIndex, tally: Tally | None) -> None:
+        """Take the schemas and channels of one chunk, and (into ``tally``) count its messages."""
+        if ci.chunk_start_offset in self.bad_chunks:
+            return
+        self.fh.seek(ci.chunk_start_offset + 9)
+        body = self.fh.read(ci.chunk_length - 9)
+        for opcode, rec in self._chunk_records(ci.chunk_start_offset, body, partial=False):
+            try:
+                if not self._take_definition(opcode, rec) and opcode == OP_MESSAGE and tally is not None:
+                    channel_id, _seq, log_time, _pub, _data = message_record(rec)
+                    tally.add(channel_id, 1, log_time, log_time)
+            except BadRecordError:
+                continue  # the message pass notes what it cannot read
 
     def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
         """(log_time, channel_id, sequence, publish_time, data) in log-time order."""
@@ -252,3 +318,19 @@ class McapFileReader(McapStream):
             self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
             return None
         return str(rec.name), dict(rec.metadata)
+
+
+def _stats_fit(stats: Statistics, chunk_indexes: list[ChunkIndex]) -> bool:
+    """True when a Statistics record agrees with the chunk indexes.
+
+    Its chunk count, its message count summed per channel, and its time range the chunks' (which the
+    same writer took from the messages).
+    """
+    summed = sum(stats.channel_message_counts.values())
+    if stats.chunk_count != len(chunk_indexes) or stats.message_count != summed:
+        return False
+    if not stats.message_count:
+        return True
+    first = min(ci.message_start_time for ci in chunk_indexes)
+    last = max(ci.message_end_time for ci in chunk_indexes)
+    return (stats.message_start_time, stats.message_end_time) == (first, last)

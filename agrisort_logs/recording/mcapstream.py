@@ -37,6 +37,7 @@ from agrisort_logs.recording.mcaprecords import (
     message_record,
     parse_record,
     plausible_opcode,
+    records_end,
 )
 from agrisort_logs.recording.model import REORDER_WINDOW, Damage, RawMessage, in_time_order
 
@@ -75,6 +76,9 @@ class McapStream:
         has_summary: The footer points at a summary section.
         summary_ok: That summary reads whole (its CRC holds, where it has one), though it has no chunk index.
         summary_stats: Its statistics record, when it has one.
+        summary_sections: The kinds of record the summary holds ("schemas", "statistics"...), as
+            :data:`~agrisort_logs.recording.mcapindex.SECTION_NAMES` names them; empty without one,
+            ``["damaged"]`` where it cannot be used.
         damage: What could not be read.
     """
 
@@ -94,8 +98,25 @@ class McapStream:
         self.has_summary = False
         self.summary_ok = False
         self.summary_stats: Statistics | None = None
+        self.summary_sections: list[str] = []
         self._chunked = False  # the scan met a chunk
         self._scattered = False  # the messages are further out of order than the window mends
+
+    def _take_definition(self, opcode: int, body: bytes | memoryview) -> bool:
+        """Keep a Schema or Channel record (the first of an id); False for other kinds.
+
+        Raises:
+            BadRecordError: The record is damaged.
+        """
+        if opcode == OP_SCHEMA:
+            schema = parse_record(Schema, bytes(body))
+            self.schemas.setdefault(schema.id, schema)
+        elif opcode == OP_CHANNEL:
+            channel = parse_record(Channel, bytes(body))
+            self.channels.setdefault(channel.id, channel)
+        else:
+            return False
+        return True
 
     def _note(self, offset: int, reason: str, truncated: bool) -> None:
         if all(d.offset != offset for d in self.damage):
@@ -106,11 +127,11 @@ class McapStream:
         try:
             head = chunk_record(body, partial)
             data = decompress_chunk(head, partial)
-            records = list(inner_records(data, partial))
+            end = records_end(data, partial)  # all or none of a chunk: checked first, listed never
         except BadRecordError as err:
             self._note(offset, f"chunk at byte {offset} skipped: {err}", partial)
             return
-        yield from records
+        yield from inner_records(memoryview(data)[:end], partial=False)
 
     def _walk(self) -> Iterator[tuple[int, int, memoryview]]:
         """(offset, opcode, body) of every record of the data section in file order, chunks opened.
@@ -154,7 +175,7 @@ class McapStream:
                     )
                 return
             if opcode in (OP_DATA_END, OP_FOOTER):
-                if length != (4 if opcode == OP_DATA_END else 20):
+                if length < (4 if opcode == OP_DATA_END else 20):  # longer: fields of a later version
                     self._note(pos, f"damaged record at byte {pos}; reading stopped there", True)
                 return
             if opcode in (OP_ATTACHMENT,):
@@ -187,6 +208,7 @@ class McapStream:
             )
         elif self.has_summary and not self.summary_ok:
             # a summary that fails its CRC or does not fit the file: the file is damaged somewhere
+            self.summary_sections = ["damaged"]
             self._note(
                 self.size,
                 "the summary section is damaged or does not fit the file; read from the start",
@@ -197,13 +219,9 @@ class McapStream:
         order = _OrderCheck()
         for offset, opcode, body in self._walk():
             try:
-                if opcode == OP_SCHEMA:
-                    schema = parse_record(Schema, bytes(body))
-                    self.schemas.setdefault(schema.id, schema)
-                elif opcode == OP_CHANNEL:
-                    channel = parse_record(Channel, bytes(body))
-                    self.channels.setdefault(channel.id, channel)
-                elif opcode == OP_MESSAGE:
+                if self._take_definition(opcode, body):
+                    continue
+                if opcode == OP_MESSAGE:
                     channel_id, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
                     if channel_id in self.channels:
                         self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
