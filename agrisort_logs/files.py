@@ -12,7 +12,30 @@ from typing import Any
 
 from agrisort_logs.errors import OutputError
 
-__all__ = ["atomic_path", "temp_beside", "temp_folder_beside", "write_atomic"]
+__all__ = [
+    "atomic_path",
+    "current_umask",
+    "make_temp_folder",
+    "temp_beside",
+    "temp_folder_beside",
+    "write_atomic",
+]
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux shows it (``/proc/self/status``).
+
+    Elsewhere it is set and put back, which another thread creating a file at that instant could notice.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
 
 
 def _create_temp(path: Path) -> Path:
@@ -21,13 +44,36 @@ def _create_temp(path: Path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
+        os.chmod(tmp, 0o666 & ~current_umask())
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return Path(tmp)
+
+
+def make_temp_folder(parent: Path, prefix: str) -> Path:
+    """Create a new folder ``<prefix><random>.tmp`` in ``parent`` with the permissions ``mkdir`` gives.
+
+    ``tempfile.mkdtemp`` makes it 0700 whatever the umask; an output folder renamed into place from it
+    would stay unreadable to other users (and to the other nodes of a shared file system).
+
+    Args:
+        parent: An existing folder.
+        prefix: The start of the folder's name.
+
+    Returns:
+        The empty folder.
+
+    Raises:
+        OSError: It cannot be created.
+    """
+    folder = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=parent))
+    try:
+        os.chmod(folder, 0o777 & ~current_umask())
+    except BaseException:
+        folder.rmdir()
+        raise
+    return folder
 
 
 def temp_beside(path: Path) -> Path:
@@ -142,6 +188,6 @@ def temp_folder_beside(path: Path) -> Path:
     """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        return Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        return make_temp_folder(path.parent, f".{path.name}.")
     except OSError as err:
         raise OutputError(f"{path}: cannot write here ({err.strerror}); check the output folder") from err

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.detect.base import Detections
 from agrisort_logs.errors import OutputError
+from agrisort_logs.files import make_temp_folder
 from agrisort_logs.recording import Recording, recording_stem
 from agrisort_logs.rosmsgs import (
     ANNOTATIONS_TYPE,
@@ -155,7 +155,7 @@ class RunOutputs:
             out_dir.parent.mkdir(parents=True, exist_ok=True)
             remove_stale(out_dir)
             prefix = f".{out_dir.name}.{os.getpid()}."
-            self.staging = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=out_dir.parent))
+            self.staging = make_temp_folder(out_dir.parent, prefix)
         except OSError as err:
             raise OutputError(
                 f"{out_dir}: cannot create the output folder ({err.strerror}); choose another --out"
