@@ -10,8 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trackeval
-from trackeval.utils import TrackEvalException
 
 from agrisort_logs.errors import EvaluationError
 from agrisort_logs.evaluate.report import EvalReport, SequenceScores
@@ -25,6 +23,7 @@ _TRACKER_NAME = "agrisort"
 _COMBINED_KEY = "COMBINED_SEQ"
 _COMBINED_NAME = "COMBINED"
 _CLASS = "pedestrian"
+TRACKEVAL_REQUIREMENT = "trackeval==1.3.0"  # as scripts/setup.sh installs it
 
 
 def _run_trackeval(stage_root: Path, names: list[str], iou_threshold: float) -> dict[str, Any]:
@@ -32,7 +31,18 @@ def _run_trackeval(stage_root: Path, names: list[str], iou_threshold: float) -> 
 
     Returns:
         TrackEval's result dict for the one tracker: ``res[seq or "COMBINED_SEQ"]["pedestrian"][metric]``.
+
+    Raises:
+        EvaluationError: TrackEval is not installed, or it rejected the staged files.
     """
+    try:  # imported here: installed on its own (scripts/setup.sh), without its GUI OpenCV requirement
+        import trackeval
+        from trackeval.utils import TrackEvalException
+    except ImportError as err:
+        raise EvaluationError(
+            f"TrackEval cannot be imported ({err}); install it without its GUI OpenCV requirement: "
+            f"pip install --no-deps {TRACKEVAL_REQUIREMENT}"
+        ) from err
     eval_config = {
         "USE_PARALLEL": False,
         "BREAK_ON_ERROR": True,
