@@ -1,4 +1,4 @@
-"""The tracks drawn onto the frames, as an MP4 (OpenCV's VideoWriter, mp4v) for people without Foxglove.
+"""The tracks drawn onto the frames, as an MP4 (H.264: :mod:`converters.video`) for people without Foxglove.
 
 From a processed folder (its ``annotated.mcap`` or ``annotated.bag``: the camera's images and the
 ``<image>/agrisort/annotations`` that ``process`` wrote, drawn as they are), or from a recording and its
@@ -42,6 +42,7 @@ from converters.annotated import annotated_recording, pick_camera
 from converters.draw import draw_annotations
 from converters.errors import ConversionError, TracksSourceError, VideoError
 from converters.footage import VIDEO_SUFFIXES
+from converters.video import VideoWriter
 
 __all__ = ["RenderInfo", "render_tracks"]
 
@@ -158,15 +159,6 @@ def _fps(rec: Recording, image: TopicInfo) -> float:
     return 1e9 / statistics.median(gaps) if gaps else _DEFAULT_FPS
 
 
-def _open_video(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
-    if not writer.isOpened():
-        raise VideoError(
-            f"{path}: OpenCV cannot write an mp4v video here; check the path and OpenCV's FFmpeg"
-        )
-    return writer
-
-
 def _decode(
     rec: Recording, image: TopicInfo, decoder: MessageDecoder, msg: RawMessage
 ) -> NDArray[np.uint8] | None:
@@ -255,7 +247,7 @@ def _render(
 ) -> RenderInfo:
     decoder = MessageDecoder(rec.ros_version)
     tmp_dir = temp_folder_beside(out) if out is not None else None
-    writer: cv2.VideoWriter | None = None
+    writer: VideoWriter | None = None
     last: NDArray[np.uint8] | None = None
     written = bad = leading = 0
     size = (0, 0)
@@ -281,7 +273,7 @@ def _render(
             if last is None:
                 size = (img.shape[1], img.shape[0])
                 if tmp_dir is not None and out is not None:
-                    writer = _open_video(tmp_dir / out.name, fps, size)
+                    writer = VideoWriter(tmp_dir / out.name, fps, size)
                     for _ in range(leading):
                         writer.write(np.zeros_like(img))
                     written += leading
@@ -304,12 +296,12 @@ def _render(
         if png is not None and not saved:
             raise VideoError(f"{rec.path}: no frame {frame} on {image.topic} (it has fewer images)")
         if writer is not None and out is not None and tmp_dir is not None:
-            writer.release()
-            writer = None
+            done, writer = writer, None
+            done.close()
             os.replace(tmp_dir / out.name, out)
     finally:
         if writer is not None:
-            writer.release()
+            writer.abandon()
         if tmp_dir is not None:
             shutil.rmtree(tmp_dir, ignore_errors=True)
     return RenderInfo(out, png if saved else None, image.topic, written, fps, size[0], size[1], bad)

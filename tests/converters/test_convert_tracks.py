@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from conftest import SHARED
+from videoprobe import probe, top_atoms
 
 from agrisort_logs.evaluate import EvalReport, evaluate
 from agrisort_logs.mot import read_results
@@ -171,6 +172,9 @@ def test_the_tracks_drawn_into_an_mp4(demo: tuple[Path, EvalReport], tmp_path: P
     out, _ = demo
     processed = out / "processed" / "demo_row"
     info = render_tracks(processed, tmp_path / "tracks.mp4", frame=40, png=tmp_path / "f40.png")
+    got = probe(tmp_path / "tracks.mp4")  # what browsers, Slack and phones play
+    assert (got.codec, got.tag, got.pix_fmt) == ("h264", "avc1", "yuv420p")
+    assert top_atoms(tmp_path / "tracks.mp4").index("moov") < top_atoms(tmp_path / "tracks.mp4").index("mdat")
     cap = cv2.VideoCapture(str(tmp_path / "tracks.mp4"))
     frames = []
     while True:
@@ -187,7 +191,7 @@ def test_the_tracks_drawn_into_an_mp4(demo: tuple[Path, EvalReport], tmp_path: P
     png = cv2.imread(str(tmp_path / "f40.png"))
     assert min(int(np.abs(png[yy, x].astype(int) - want).max()) for yy in (y - 1, y, y + 1)) <= 1  # lossless
     video = frames[40]
-    assert min(int(np.abs(video[yy, x].astype(int) - want).max()) for yy in (y - 1, y, y + 1)) <= 48  # mp4v
+    assert min(int(np.abs(video[yy, x].astype(int) - want).max()) for yy in (y - 1, y, y + 1)) <= 48  # H.264
     plain = cv2.imread(str(out / "sequences" / "DemoRow" / "img1" / "000041.jpg"))
     assert int(np.abs(plain[y, x].astype(int) - want).max()) > 48  # the colour is the drawing's
 
