@@ -2,7 +2,8 @@
 """The ``agrisort-logs`` command line: one module per subcommand, each registering its own parser.
 
 Exit codes: 0 done; 1 some inputs failed and the others were done (``process``, ``batch``, ``track``); 2 a
-usage or input error stopped the command; 130 Ctrl-C; 143 SIGTERM.
+usage or input error stopped the command; 130 Ctrl-C; 143 SIGTERM. ``agrisort-logs`` alone prints the help
+(exit 0).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import argparse
 import logging
 import os
 import signal
+import sys
 import threading
 from collections.abc import Sequence
 from types import FrameType
@@ -39,6 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="agrisort-logs",
         description="Track grape bunches with AgriSORT and score the tracks.",
         epilog=EXIT_CODES_MAIN,
+        examples=[
+            "agrisort-logs demo                                  # a synthetic row, end to end",
+            "agrisort-logs inspect field.mcap                    # what a recording holds",
+            "agrisort-logs process field.mcap --out out/field    # track it: tables and an annotated copy",
+        ],
     )
     p.add_argument("--version", action="version", version=f"agrisort-logs {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -59,7 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code.
 
     0 done; 1 some inputs failed (the others were done); 2 a usage or input error stopped the command;
-    130 Ctrl-C; 143 SIGTERM. Under the shell's tab completion (``_ARGCOMPLETE`` set), prints the
+    130 Ctrl-C; 143 SIGTERM. No arguments at all print the help and return 0, as ``--help`` does. Under
+    the shell's tab completion (``_ARGCOMPLETE`` set), prints the
     completions and exits instead.
     """
     parser = build_parser()
@@ -68,6 +76,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         argcomplete.autocomplete(parser)
     logging.basicConfig(level=logging.WARNING, format="agrisort-logs: warning: %(message)s")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # no subcommand: the help, and exit 0 (as --help)
+        parser.print_help()
+        return 0
     args = parser.parse_args(argv)
     run: Command = args.run
     main_thread = threading.current_thread() is threading.main_thread()

@@ -27,12 +27,18 @@ def register(sub: Any) -> None:
     """Add the ``batch`` subcommand to ``sub`` (argparse's subparsers)."""
     b = sub.add_parser(
         "batch",
+        usage="%(prog)s INPUT [INPUT ...] --out OUT [options]",
         help="process many recordings (resumable), on a local process pool or a Ray cluster; merged tables",
         description="Process every recording of the inputs into OUT/<name>/ as `process` does, skipping "
         "those whose outputs are current (same recording, same settings); then write the merged "
         "OUT/bunches.parquet and OUT/yield.parquet and OUT/batch.json. A recording that fails is named on "
         "stderr and in batch.json (its error) and leaves no outputs; the others still run.",
         epilog=EXIT_CODES_INPUTS,
+        examples=[
+            "agrisort-logs batch recordings/ --out out/season --workers 2",
+            "agrisort-logs batch manifest.yaml --out out/season     # rows and topics per recording",
+            "agrisort-logs batch recordings/ --out out/season --engine ray --address head:6379",
+        ],
     )
     b.add_argument(
         "inputs",

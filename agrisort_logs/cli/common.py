@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
@@ -22,6 +22,7 @@ __all__ = [
     "EXIT_CODES_MAIN",
     "USER_ERRORS",
     "Command",
+    "HelpFormatter",
     "Parser",
     "config_from",
     "model_flags",
@@ -49,8 +50,9 @@ EXIT_CODES_INPUTS = (
 )
 """The ``--help`` epilog of a command that goes on past a failed input (process, batch, track)."""
 EXIT_CODES_MAIN = (
-    "exit codes: 0 done, 1 some inputs failed (process, batch, track: the others were done), "
-    f'{_STOPPED}. Tab completion: eval "$(agrisort-logs completion bash)" (or zsh; fish: '
+    "exit codes: 0 done (and agrisort-logs alone, which prints this help), 1 some inputs failed (process, "
+    f'batch, track: the others were done), {_STOPPED}. Tab completion: '
+    'eval "$(agrisort-logs completion bash)" (or zsh; fish: '
     "agrisort-logs completion fish | source)."
 )
 """The ``--help`` epilog of ``agrisort-logs`` itself."""
@@ -69,16 +71,46 @@ def print_error(err: BaseException | str) -> None:
     print(f"agrisort-logs: error: {one_line(err)}", file=sys.stderr)
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter, except that a paragraph with indented lines (the examples) stays as written.
+
+    Other paragraphs (separated by a blank line) are wrapped to the terminal's width, as by default.
+    """
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        paragraphs = []
+        for paragraph in text.split("\n\n"):
+            lines = paragraph.splitlines()
+            if any(line.startswith(" ") for line in lines):
+                paragraphs.append("\n".join(indent + line for line in lines))
+            else:
+                paragraphs.append(
+                    textwrap.fill(" ".join(paragraph.split()), width, initial_indent=indent,
+                                  subsequent_indent=indent)
+                )
+        return "\n\n".join(paragraphs)
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other error of the tool.
 
     Its ``--help`` ends with the exit codes (:data:`EXIT_CODES` unless an ``epilog`` is given), wrapped
     at 80 columns already, so that a ``RawDescriptionHelpFormatter`` (which keeps line breaks as they
-    are) shows them as readably as the default formatter (which wraps again).
+    are) shows them as readably as the default formatter (which wraps again), and then with the
+    ``examples`` given, one command a line.
+
+    Args:
+        *args: As for ``argparse.ArgumentParser``.
+        examples: Typical command lines (a ``# comment`` may follow one), shown last in ``--help``.
+        **kwargs: As for ``argparse.ArgumentParser``; the formatter is :class:`HelpFormatter` by default.
     """
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("epilog", textwrap.fill(EXIT_CODES, 80))
+    def __init__(self, *args: Any, examples: Sequence[str] = (), **kwargs: Any) -> None:
+        epilog = kwargs.get("epilog") or textwrap.fill(EXIT_CODES, 80)
+        if examples:
+            epilog += "\n\nexamples:\n" + "\n".join(f"  {line}" for line in examples)
+        kwargs["epilog"] = epilog
+        kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:

@@ -28,6 +28,10 @@ def register(sub: Any) -> None:
         help='print the shell code of tab completion: eval "$(agrisort-logs completion bash)"',
         description=_HOW,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        examples=[
+            'eval "$(agrisort-logs completion bash)"',
+            "agrisort-logs completion fish | source",
+        ],
     )
     c.add_argument("shell", choices=SHELLS, metavar="SHELL", help="bash, zsh or fish")
     c.set_defaults(run=run)

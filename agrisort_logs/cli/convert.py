@@ -34,9 +34,15 @@ def register(sub: Any) -> None:
     """Add the ``convert`` subcommand to ``sub`` (argparse's subparsers)."""
     c = sub.add_parser(
         "convert",
+        usage="%(prog)s SRC [OUT] [options]",
         help="convert recordings (ROS 1 <-> ROS 2), footage into recordings, tracks into MOT files or an MP4",
         description=_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        examples=[
+            "agrisort-logs convert field.bag field.mcap                  # ROS 1 bag -> MCAP",
+            "agrisort-logs convert out/field/field tracks.mp4            # the tracks drawn, H.264",
+            "agrisort-logs convert cvat_export.zip gt/Row1               # CVAT labels -> MOT ground truth",
+        ],
     )
     c.add_argument("src", type=Path, metavar="SRC", help="the input (only ever read)")
     c.add_argument(

@@ -21,6 +21,10 @@ def register(sub: Any) -> None:
         description="Render a synthetic vineyard row, record it as a ROS 2 MCAP field recording (camera, "
         "detections, depth, GNSS, row topic), process it as `process` does and score the tracks against "
         "the row's ground truth; print the steps, the yield table beside the truth, and the scores.",
+        examples=[
+            "agrisort-logs demo                               # writes out/demo/",
+            "agrisort-logs demo --out /tmp/demo --json > demo.json",
+        ],
     )
     d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: out/demo)")
     d.add_argument(

@@ -32,11 +32,17 @@ def register(sub: Any) -> None:
     """Add the ``process`` subcommand to ``sub`` (argparse's subparsers)."""
     r = sub.add_parser(
         "process",
+        usage="%(prog)s RECORDING [RECORDING ...] --out OUT [options]",
         help="track the cameras of recordings (MCAP, ROS 2 bag, ROS 1 bag); write annotated copies, tables",
         description="Track the cameras of each recording into OUT/<name>/: an annotated copy, Parquet tables "
         "and summary.json. A recording that fails (corrupt, no such topic ...) is named on stderr and "
         "leaves no outputs; the others still run.",
         epilog=EXIT_CODES_INPUTS,
+        examples=[
+            "agrisort-logs process field.mcap --out out/field                  # detections the robot logged",
+            "agrisort-logs process field.mcap --out out/field --model best.onnx  # or your YOLO export's",
+            "agrisort-logs process field.mcap --out out/field --gnss-topic /gnss/fix --row-map rows.geojson",
+        ],
     )
     r.add_argument(
         "recordings", nargs="+", type=Path, metavar="RECORDING", help=".mcap file, ROS 2 bag folder or .bag"

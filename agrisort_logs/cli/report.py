@@ -20,6 +20,10 @@ def register(sub: Any) -> None:
         help="draw the yield report of processed recordings (bunches per row, sizes, tracks) as an HTML page",
         description="Run the yield report notebook on processed recordings and write it as one "
         "self-contained HTML page. Needs the notebook extra: pip install 'agrisort-logs[notebook]'.",
+        examples=[
+            "agrisort-logs report out/field --html report.html",
+            "agrisort-logs report out/season --html season.html --figures figures",
+        ],
     )
     r.add_argument(
         "out",

@@ -33,11 +33,16 @@ def register(sub: Any) -> None:
     """Add the ``track`` subcommand to ``sub`` (argparse's subparsers)."""
     t = sub.add_parser(
         "track",
+        usage="%(prog)s SEQ [SEQ ...] --out OUT [options]",
         help="track MOT-format sequences (seqinfo.ini, img1/, det/det.txt)",
         description="Track each sequence into OUT/<sequence>.txt (MOT results). A sequence that fails "
         "(a malformed seqinfo.ini or det.txt) is named on stderr and writes no results; the others "
         "still run.",
         epilog=EXIT_CODES_INPUTS,
+        examples=[
+            "agrisort-logs track out/demo/sequences/DemoRow --out results",
+            "agrisort-logs track sequences/ --out results --preset paper --cmc orb-homography",
+        ],
     )
     t.add_argument(
         "sequences",

@@ -23,7 +23,17 @@ _OUTPUT_MARKERS = ("summary.json", "tracks.parquet")  # a folder with one of the
 
 def register(sub: Any) -> None:
     """Add the ``yield`` subcommand to ``sub`` (argparse's subparsers)."""
-    y = sub.add_parser("yield", help="count the bunches of processed recordings per vineyard row")
+    y = sub.add_parser(
+        "yield",
+        help="count the bunches of processed recordings per vineyard row",
+        description="Count the bunches of processed recordings per vineyard row, from each folder's "
+        "bunches.parquet, and print the table (the recordings are not read again).",
+        examples=[
+            "agrisort-logs yield out/field",
+            "agrisort-logs yield out/season --json > yield.json",
+            "agrisort-logs yield out/season --write merged --row-map rows.geojson   # + bunches per metre",
+        ],
+    )
     y.add_argument(
         "outputs",
         nargs="+",

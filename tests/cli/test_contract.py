@@ -113,7 +113,7 @@ CASES = [
     ("report-missing", ["report", "{tmp}/nope", "--html", "{tmp}/r.html"], 2),
     ("completion-ok", ["completion", "bash"], 0),
     ("completion-bad-shell", ["completion", "tcsh"], 2),
-    ("no-command", [], 2),
+    ("no-command", [], 0),  # the help, as --help
     ("unknown-command", ["frobnicate"], 2),
 ]
 
