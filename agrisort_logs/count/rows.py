@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import NamedTuple
 
@@ -26,7 +26,7 @@ __all__ = ["ROWS_CSV_COLUMNS", "RowTimeline", "parse_time_ns", "row_from_metadat
 ROWS_CSV_COLUMNS = ("recording", "row_id", "start", "end")
 """The columns a rows CSV must have (others are ignored)."""
 
-_EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 _FRACTION = re.compile(r"(\d{2}:\d{2}:\d{2})[.,](\d+)")
 _MIN_NS = int(np.iinfo(np.int64).min)
 _MAX_NS = int(np.iinfo(np.int64).max)
@@ -66,7 +66,7 @@ def parse_time_ns(text: str) -> int:
             f"time {text!r} is neither integer nanoseconds nor ISO-8601 (e.g. 2024-09-12T10:00:00Z)"
         ) from err
     if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=timezone.utc)
+        dt = dt.replace(tzinfo=UTC)
     delta = dt - _EPOCH
     ns = (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1_000 + frac_ns
     return _in_range(text, ns)

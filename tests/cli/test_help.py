@@ -18,7 +18,7 @@ SCRIPT = Path(sys.executable).parent / "agrisort-logs"
 
 
 def _examples(text: str) -> list[str]:
-    head, sep, tail = text.rstrip().rpartition("\nexamples:\n")
+    _head, sep, tail = text.rstrip().rpartition("\nexamples:\n")
     assert sep, "no examples: section"
     lines = tail.splitlines()
     assert all(line.startswith("  ") for line in lines), lines
