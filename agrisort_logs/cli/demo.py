@@ -20,7 +20,7 @@ def register(sub: Any) -> None:
         help="write a synthetic field recording (ROS 2 MCAP), process it end to end and score the tracks",
         description="Render a synthetic vineyard row, record it as a ROS 2 MCAP field recording (camera, "
         "detections, depth, GNSS, row topic), process it as `process` does and score the tracks against "
-        "the row's ground truth; print the steps, the yield table beside the truth, and the scores.",
+        "the row's ground truth; print the steps, the scores and, last, the yield table beside the truth.",
         examples=[
             "agrisort-logs demo                               # writes out/demo/",
             "agrisort-logs demo --out /tmp/demo --json > demo.json",
@@ -38,7 +38,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render, record, process and score; print the steps and the scores (or one JSON document)."""
+    """Render, record, process and score; print the steps, the scores and the yield table (or JSON)."""
     from agrisort_logs.pipeline import demo
     from agrisort_logs.pipeline.process import ProcessOptions
 
@@ -46,6 +46,4 @@ def run(args: argparse.Namespace) -> int:
     made = demo.demo_run(args.out, opts, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(made.as_dict(), indent=2))
-    else:
-        print(made.scores.to_markdown())
     return 0

@@ -251,7 +251,8 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
 
     The recording (ROS 2 MCAP) holds the camera's JPEGs and detections, an aligned 16UC1 depth topic with
     the colour CameraInfo, GNSS fixes along the row map that the demo writes beside it
-    (``recordings/rows.geojson``), and a row topic. The yield table is printed with the truth beside it.
+    (``recordings/rows.geojson``), and a row topic. The scores are printed, then, last, the yield table with
+    the truth beside it.
 
     Args:
         out: Output folder (``sequences/``, ``recordings/``, ``processed/`` and ``results/`` under it).
@@ -308,7 +309,10 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     results = out / "results"
     tracks_to_mot(Path(summary.outputs["tracks"]), results / f"{seq.name}.txt")
     rows = yield_with_truth(Path(summary.outputs["yield"]), seq, sensors)
-    _print_yield(rows, report)
+    scores = evaluate(seq, results)
+    print("\ntracks scored against the row's ground truth (TrackEval)\n", file=report)
+    print(scores.to_markdown().rstrip(), file=report)
+    _print_yield(rows, report)  # last: what the demo is for
     return DemoRun(
         recording=recording.path,
         row_map=row_map,
@@ -318,7 +322,7 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
         outputs={name: str(path) for name, path in summary.outputs.items()},
         results=results / f"{seq.name}.txt",
         yield_rows=rows,
-        scores=evaluate(seq, results),
+        scores=scores,
     )
 
 

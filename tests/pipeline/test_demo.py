@@ -86,6 +86,9 @@ def test_demo_command_processes_its_own_field_recording(
     mota, idf1, hota = (float(c.rstrip("%")) for c in cells[1:4])
     assert idf1 > 90 and mota > 85 and hota > 80, combined
     _check_yield(tmp_path, processed, out)
+    tables = [block for block in out.strip().split("\n\n") if block.startswith("|")]
+    assert tables[-1].startswith("| row | bunches | true bunches |"), out  # the README: it ends with this
+    assert tables[-2].startswith("| sequence | MOTA |")
 
 
 def _check_yield(tmp_path: Path, processed: Path, out: str) -> None:
