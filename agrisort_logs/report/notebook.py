@@ -12,6 +12,7 @@ nbconvert), imported only when used: :func:`require_extra` says, in one line, wh
 from __future__ import annotations
 
 import atexit
+import copy
 import importlib.util
 import logging
 import os
@@ -36,6 +37,8 @@ __all__ = [
     "FIGURE_FILES",
     "INSTALL_HINT",
     "NOTEBOOK_NAME",
+    "NOTEBOOK_ONLY_TAG",
+    "PAGE_TITLE",
     "PARAMETERS_TAG",
     "SUMMARY_TAG",
     "execute_notebook",
@@ -64,6 +67,11 @@ FIGURE_FILES = {
     "figure-timeline": "track_timeline.png",
 }
 """Each figure cell's tag -> the PNG the cell saves in ``FIGURES`` (when that parameter is set)."""
+
+NOTEBOOK_ONLY_TAG = "notebook-only"
+"""The tag of the notebook's cells that only a notebook reader needs; the HTML page leaves them out."""
+PAGE_TITLE = "Yield report"
+"""The HTML page's title (nbconvert's default would be "Notebook")."""
 
 _INJECTED_TAG = "injected-parameters"
 _CLIENT_LOG = logging.getLogger(f"{__name__}.nbclient")  # nbclient's messages (its warnings reach stderr)
@@ -267,6 +275,9 @@ def _in_worker(job: Callable[[], object], km: Any) -> None:
 def notebook_html(nb: NotebookNode) -> str:
     """``nb`` as one self-contained HTML page: outputs only, figures inline as base64 PNG.
 
+    The page is titled :data:`PAGE_TITLE`; cells tagged :data:`NOTEBOOK_ONLY_TAG` (how to run the
+    notebook, what its parameters do) are left out.
+
     Raises:
         NotebookExtraError: The ``notebook`` extra is not installed.
     """
@@ -282,7 +293,9 @@ def notebook_html(nb: NotebookNode) -> str:
         exclude_output_prompt=True,
         embed_images=True,
     )
-    body, _ = exporter.from_notebook_node(nb)
+    page = copy.deepcopy(nb)
+    page.cells = [c for c in nb.cells if NOTEBOOK_ONLY_TAG not in c.get("metadata", {}).get("tags", [])]
+    body, _ = exporter.from_notebook_node(page, resources={"metadata": {"name": PAGE_TITLE}})
     return str(body)
 
 

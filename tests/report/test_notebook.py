@@ -225,6 +225,9 @@ def test_report_page_is_self_contained(cli_run: Path, bare_folder: Path) -> None
     assert "(unassigned)" in page
     assert "import matplotlib" not in page  # outputs, not code
     assert "No description has been provided" not in page  # each figure has its alt text
+    assert re.search(r"<title>\s*Yield report\s*</title>", page), page[:400]  # not nbconvert's "Notebook"
+    assert "open it in Jupyter" not in page and "OUT = None" not in page  # notebook-only cells left out
+    assert "Bunches per row" in page
     assert [p.name for p in cli_run.iterdir() if p.name.startswith(".")] == []  # no temporary file left
     executed = nbformat.read(cli_run / "executed.ipynb", as_version=4)
     assert str(bare_folder.resolve()) in tagged(executed, "injected-parameters").source
