@@ -169,8 +169,13 @@ def detection_topics(
         if len(same_ns) == 1:
             out[cam.topic] = same_ns[0]
             continue
+        if not det_like:
+            raise UsageError(
+                f"{rec.path}: no detections for {cam.topic} (the recording has no Detection2DArray topic); "
+                "give a YOLO model, --model best.onnx, or a file, --detections det.txt"
+            )
         raise UsageError(
             f"{rec.path}: no detections for {cam.topic}; pass --detections-topic "
-            f"(Detection2DArray topics: {', '.join(det_like) or 'none'}) or --detections det.txt"
+            f"(Detection2DArray topics: {', '.join(det_like)}), --model best.onnx or --detections det.txt"
         )
     return out
