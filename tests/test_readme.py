@@ -1,14 +1,15 @@
 """Everything a user can type from the README is run here, in the README's order, in a fresh folder.
 
 The folder starts with what ``agrisort-logs demo`` writes (the README's first command, whose set-up half
-``tests/test_fresh_setup.py`` runs in a fresh virtual environment), plus the files the README says stand
-for the user's own: ``best.onnx`` (the shared apple detector) and ``cvat_export.zip`` (built from the demo's
-ground truth as CVAT exports MOT 1.1). Every ``agrisort-logs`` line of a bash block is run through bash
-with this environment's ``agrisort-logs`` on PATH and must exit 0; every python block is run and must
-exit 0; the yaml block is the manifest the batch line names. Lines that are not ours, or that need what
-no test has (a cluster's head address), are listed in :data:`NOT_RUN` with the reason; an unknown line
-fails the test, so that a new command cannot be added to the README unrun. Inline ``agrisort-logs ...``
-spans are parsed by the real parser, so that their flags cannot drift either.
+``tests/test_fresh_setup.py`` runs in a fresh virtual environment) and nothing else: every file a line
+uses is made by an earlier line (the demo writes its labels as a CVAT export; a heredoc saves the batch
+manifest). Every ``agrisort-logs`` line of a bash block is run through bash with this environment's
+``agrisort-logs`` on PATH and must exit 0, and so is every ``cat > FILE <<'EOF'`` heredoc; every python
+block is run and must exit 0. Lines that are not ours, or that need what the user brings (their own YOLO
+model) or no test has, are listed in :data:`NOT_RUN` with the reason; an unknown line fails the test, so
+that a new command cannot be added to the README unrun. After the last line, every file left in the
+folder must be one that ``.gitignore`` covers (or a tracked file the README remakes). Inline
+``agrisort-logs ...`` spans are parsed by the real parser, so that their flags cannot drift either.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,10 +34,12 @@ from agrisort_logs.cli.reference import update_readme
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-SHARED = ROOT.parent / "shared"
-MODEL = SHARED / "models" / "yolov8n-seg-apple.onnx"
 
 NOT_RUN = {
+    "agrisort-logs process out/demo/recordings/demo_row.mcap --out out/detected --model best.onnx": (
+        "best.onnx is the user's own YOLO export, which the README says they bring (no grape model comes "
+        "with the project; tests/detect runs --model on tiny ONNX models)"
+    ),
     "bash scripts/setup.sh": "the two commands' set-up: tests/test_fresh_setup.py runs them in a fresh venv",
     "yolo export": "the upstream ultralytics exporter, not a dependency of ours",
     "python export.py": "the upstream YOLOv5 exporter, not a dependency of ours",
@@ -70,13 +72,30 @@ def _blocks(text: str) -> list[Block]:
     return out
 
 
+HEREDOC = re.compile(r"^cat > \S+ <<'(\w+)'$")
+"""A heredoc that saves a file for the next lines: ``cat > manifest.yaml <<'EOF'``, its lines, ``EOF``."""
+
+
 def _commands(block: Block) -> list[tuple[int, str]]:
-    """The logical lines of a bash block (continuations joined, comments cut), with their README line."""
+    """The logical lines of a bash block (continuations joined, comments cut, a heredoc whole), with their
+    README line."""
     out: list[tuple[int, str]] = []
     pending = ""
     start = block.line
+    heredoc: list[str] = []
+    end = ""
     for k, raw in enumerate(block.text.split("\n")):
         line = raw.rstrip()
+        if heredoc:
+            heredoc.append(raw)
+            if line == end:
+                out.append((start, "\n".join(heredoc)))
+                heredoc = []
+            continue
+        opened = HEREDOC.match(line) if not pending else None
+        if opened:
+            start, heredoc, end = block.line + 1 + k, [line], opened.group(1)
+            continue
         if not pending:
             start = block.line + 1 + k
         if line.endswith("\\"):
@@ -121,26 +140,14 @@ def sandbox(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, di
     ray_tmp = tempfile.mkdtemp(prefix="r", dir="/tmp")  # Ray's socket paths must stay under 107 bytes
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    env["HOME"] = str(root)
+    env["HOME"] = str(tmp_path_factory.mktemp("home"))  # ~/... lines write there, not in the folder
     env["RAY_TMPDIR"] = ray_tmp
     env["COLUMNS"] = "100"
-    (root / "docs").mkdir()
     demo = subprocess.run(
         ["agrisort-logs", "demo", "--no-progress"], cwd=root, env=env, capture_output=True, text=True
     )
     assert demo.returncode == 0, demo.stderr
     assert "| row-1 | 21 | 21 |" in demo.stdout  # the count the README shows
-    if MODEL.is_file():
-        shutil.copy(MODEL, root / "best.onnx")
-    gt = (root / "out/demo/sequences/DemoRow/gt/gt.txt").read_text().splitlines()
-    # CVAT's MOT 1.1: the box, then flag, class, visibility
-    with zipfile.ZipFile(root / "cvat_export.zip", "w") as z:
-        rows = [line.split(",") for line in gt]
-        z.writestr("gt/gt.txt", "".join(f"{','.join(r[:6])},1,1,1.0\n" for r in rows))
-        z.writestr("gt/labels.txt", "grape bunch\n")
-    yaml = [b for b in _blocks(README.read_text(encoding="utf-8")) if b.lang == "yaml"]
-    assert len(yaml) == 1, "the README's one yaml block is the batch manifest"
-    (root / "manifest.yaml").write_text(yaml[0].text + "\n")
     yield root, env
     shutil.rmtree(ray_tmp, ignore_errors=True)
 
@@ -159,9 +166,8 @@ def test_readme(item: tuple[str, Block | tuple[int, str]], sandbox: tuple[Path, 
     why = _not_run(command)
     if why is not None:
         pytest.skip(f"README line {line}: {why}")
-    assert command.startswith("agrisort-logs "), f"README line {line}: no rule to run {command!r}; add one"
-    if "--model best.onnx" in command and not MODEL.is_file():
-        pytest.skip(f"{MODEL} is absent (../shared)")
+    known = command.startswith("agrisort-logs ") or HEREDOC.match(command.split("\n")[0])
+    assert known, f"README line {line}: no rule to run {command!r}; add one"
     run = subprocess.run(
         ["bash", "-c", command], cwd=root, env=env, capture_output=True, text=True, timeout=600
     )
@@ -180,7 +186,8 @@ def test_every_readme_line_has_a_rule() -> None:
     for kind, what in ITEMS:
         if kind == "bash":
             line, command = what  # type: ignore[misc]
-            known = command.startswith("agrisort-logs ") or _not_run(command) is not None
+            heredoc = HEREDOC.match(command.split("\n")[0])
+            known = command.startswith("agrisort-logs ") or heredoc or _not_run(command) is not None
             assert known, f"README line {line}: {command!r}"
 
 
@@ -239,3 +246,19 @@ def test_benchmark_commands_parse(command: str) -> None:
     )
     assert run.returncode == 0, f"README: `{command}`: {run.stderr[-2000:]}"
     assert "usage:" in run.stdout
+
+
+def test_the_walkthrough_leaves_only_ignored_files(sandbox: tuple[Path, dict[str, str]]) -> None:
+    """Run after every README line (the order of this module): what they left is .gitignore'd or tracked."""
+    root, _ = sandbox
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git work tree")
+    left = sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+    listed = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    tracked = set(listed.stdout.split())
+    untracked = [name for name in left if name not in tracked]
+    ignored = subprocess.run(
+        ["git", "check-ignore", "--no-index", "--stdin"], cwd=ROOT, input="\n".join(untracked),
+        capture_output=True, text=True,
+    ).stdout.split()
+    assert sorted(set(untracked) - set(ignored)) == []

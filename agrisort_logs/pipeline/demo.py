@@ -255,7 +255,8 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     the truth beside it.
 
     Args:
-        out: Output folder (``sequences/``, ``recordings/``, ``processed/`` and ``results/`` under it).
+        out: Output folder (``sequences/``, ``recordings/``, ``labels/``, ``processed/`` and ``results/``
+            under it).
         options: How to process the recording (its row options are set to the demo's sensors).
         report: Where the steps and the yield table are described (the command line's standard output;
             its standard error under ``--json``).
@@ -268,6 +269,7 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     """
     from agrisort_logs.evaluate import evaluate
     from agrisort_logs.pipeline.process import process_recording
+    from converters.cvatexport import write_cvat_export
     from converters.recording import sequence_to_recording
     from converters.tables import tracks_to_mot
 
@@ -287,6 +289,9 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
         f"{GNSS_TOPIC}, {ROW_TOPIC}); row map {row_map}",
         file=report,
     )
+    labels = out / "labels" / "cvat_export.zip"
+    write_cvat_export(seq / "gt" / "gt.txt", labels)
+    print(f"labels: {labels} (the row's ground truth as CVAT exports it, MOT 1.1)", file=report)
     options = replace(
         options,
         rows=RowOptions(
