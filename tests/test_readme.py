@@ -152,6 +152,7 @@ def sandbox(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, di
     shutil.rmtree(ray_tmp, ignore_errors=True)
 
 
+@pytest.mark.slow  # the demo, then every line: about 2 minutes
 @pytest.mark.parametrize("item", ITEMS, ids=[_id(i) for i in ITEMS])
 def test_readme(item: tuple[str, Block | tuple[int, str]], sandbox: tuple[Path, dict[str, str]]) -> None:
     root, env = sandbox
@@ -248,6 +249,7 @@ def test_benchmark_commands_parse(command: str) -> None:
     assert "usage:" in run.stdout
 
 
+@pytest.mark.slow
 def test_the_walkthrough_leaves_only_ignored_files(sandbox: tuple[Path, dict[str, str]]) -> None:
     """Run after every README line (the order of this module): what they left is .gitignore'd or tracked."""
     root, _ = sandbox

@@ -23,9 +23,13 @@ from batch.kit import (
 from agrisort_logs.batch import BatchItem, BatchOptions, EngineSettings, TaskResult, TaskSpec, run_batch
 from agrisort_logs.pipeline.process import ProcessOptions
 
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'agrisort-logs[ray]')"
-)
+pytestmark = [
+    pytest.mark.skipif(
+        importlib.util.find_spec("ray") is None,
+        reason="ray is not installed (pip install 'agrisort-logs[ray]')",
+    ),
+    pytest.mark.slow,  # a local Ray cluster: about a minute
+]
 
 
 @pytest.fixture(scope="module")
