@@ -6,6 +6,7 @@ import json
 import logging
 import re
 import shutil
+import sys
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
@@ -345,6 +346,17 @@ def test_trackeval_errors_are_reraised_as_evaluation_error(layout: tuple[Path, P
         evaluate(gt_root, results)
     assert isinstance(excinfo.value.__cause__, TrackEvalException)
     assert "\n" not in str(excinfo.value)
+
+
+def test_without_trackeval_the_error_names_the_install_line(
+    layout: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    gt_root, results = layout
+    write_results(results, "seqA", two_objects())
+    monkeypatch.setitem(sys.modules, "trackeval", None)  # import trackeval raises ImportError
+    with pytest.raises(EvaluationError, match=r"pip install --no-deps trackeval==1\.3\.0$") as excinfo:
+        evaluate(gt_root, results)
+    assert isinstance(excinfo.value.__cause__, ImportError)
 
 
 def test_malformed_rows_raise(layout: tuple[Path, Path]) -> None:
