@@ -251,10 +251,12 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
 
     The recording (ROS 2 MCAP) holds the camera's JPEGs and detections, an aligned 16UC1 depth topic with
     the colour CameraInfo, GNSS fixes along the row map that the demo writes beside it
-    (``recordings/rows.geojson``), and a row topic. The yield table is printed with the truth beside it.
+    (``recordings/rows.geojson``), and a row topic. The scores are printed, then, last, the yield table with
+    the truth beside it.
 
     Args:
-        out: Output folder (``sequences/``, ``recordings/``, ``processed/`` and ``results/`` under it).
+        out: Output folder (``sequences/``, ``recordings/``, ``labels/``, ``processed/`` and ``results/``
+            under it).
         options: How to process the recording (its row options are set to the demo's sensors).
         report: Where the steps and the yield table are described (the command line's standard output;
             its standard error under ``--json``).
@@ -267,6 +269,7 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     """
     from agrisort_logs.evaluate import evaluate
     from agrisort_logs.pipeline.process import process_recording
+    from converters.cvatexport import write_cvat_export
     from converters.recording import sequence_to_recording
     from converters.tables import tracks_to_mot
 
@@ -286,6 +289,9 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
         f"{GNSS_TOPIC}, {ROW_TOPIC}); row map {row_map}",
         file=report,
     )
+    labels = out / "labels" / "cvat_export.zip"
+    write_cvat_export(seq / "gt" / "gt.txt", labels)
+    print(f"labels: {labels} (the row's ground truth as CVAT exports it, MOT 1.1)", file=report)
     options = replace(
         options,
         rows=RowOptions(
@@ -308,7 +314,10 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
     results = out / "results"
     tracks_to_mot(Path(summary.outputs["tracks"]), results / f"{seq.name}.txt")
     rows = yield_with_truth(Path(summary.outputs["yield"]), seq, sensors)
-    _print_yield(rows, report)
+    scores = evaluate(seq, results)
+    print("\ntracks scored against the row's ground truth (TrackEval)\n", file=report)
+    print(scores.to_markdown().rstrip(), file=report)
+    _print_yield(rows, report)  # last: what the demo is for
     return DemoRun(
         recording=recording.path,
         row_map=row_map,
@@ -318,7 +327,7 @@ def demo_run(out: Path, options: ProcessOptions, report: TextIO) -> DemoRun:
         outputs={name: str(path) for name, path in summary.outputs.items()},
         results=results / f"{seq.name}.txt",
         yield_rows=rows,
-        scores=evaluate(seq, results),
+        scores=scores,
     )
 
 
