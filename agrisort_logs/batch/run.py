@@ -133,6 +133,14 @@ def _clean(spec: TaskSpec, local: bool) -> None:
         remove_stale(spec.out / spec.name)
 
 
+def _drop_staging(todo: list[TaskSpec], local: bool) -> None:
+    """After a stopped batch (its tasks stopped): remove the staging folders its tasks left."""
+    from agrisort_logs.write.outputs import remove_stale
+
+    for spec in todo:
+        remove_stale(spec.out / spec.name, any_process=not local)
+
+
 def _run(
     executor: Executor | None,
     opts: BatchOptions,
@@ -216,6 +224,7 @@ def run_batch(
         report.merged = merge_tables(out, ok, [Path(p) for p in row_maps if p is not None], report.settings)
         report.end("complete")
     except BaseException:
+        _drop_staging(todo, local)
         report.end("interrupted")
         try:
             report.write()

@@ -75,11 +75,16 @@ def _zombie(pid: int) -> bool:
     return stat[stat.rfind(")") + 2 :].startswith(("Z", "X"))
 
 
-def remove_stale(final: Path) -> list[Path]:
+def remove_stale(final: Path, any_process: bool = False) -> list[Path]:
     """Remove the staging and replaced folders that killed runs into ``final`` left beside it.
 
     Only folders of this tool's naming (``.<name>.<pid>.<random>.tmp`` or ``.old``) whose process is
     gone are removed; a run still going on keeps its own.
+
+    Args:
+        final: The output folder.
+        any_process: Remove them whatever their process (one on another machine of a cluster, whose
+            task the caller has stopped).
 
     Returns:
         The folders removed.
@@ -92,7 +97,7 @@ def remove_stale(final: Path) -> list[Path]:
         return removed
     for entry in entries:
         m = pattern.match(entry.name)
-        if m and entry.is_dir() and not entry.is_symlink() and not _pid_alive(int(m.group(1))):
+        if m and entry.is_dir() and not entry.is_symlink() and (any_process or not _pid_alive(int(m.group(1)))):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import importlib.util
 import ipaddress
+import os
+import signal
+import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -18,6 +21,7 @@ from batch.kit import (
     recording_of,
     run_subprocess,
     statuses,
+    wait_for,
 )
 
 from agrisort_logs.batch import BatchItem, BatchOptions, EngineSettings, TaskResult, TaskSpec, run_batch
@@ -149,3 +153,41 @@ def test_a_task_asking_for_a_gpu_the_cluster_lacks_fails_at_once(
     report = run_batch(_items(recs, "c"), ProcessOptions(), BatchOptions(out, "ray", num_gpus=1))
     entry = report.entries["c"]
     assert entry["status"] == "failed" and "asks for 1 GPU(s) and the Ray cluster has 0" in entry["error"]
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "said"), [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "Ctrl-C")]
+)
+def test_a_signal_to_the_whole_process_group_stops_the_batch_cleanly(
+    recs: Path, tmp_path: Path, signum: int, code: int, said: str
+) -> None:
+    """As a scheduler stops a job: the signal reaches the driver and the local cluster's processes alike."""
+    out, home = tmp_path / "out", tmp_path / "home"
+    home.mkdir()
+    cmd = [*cli_command(tmp_path), "batch", str(recs), "--out", str(out), "--engine", "ray", "--workers", "2"]
+    proc = subprocess.Popen(
+        [*cmd, "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=environment(HOME=str(home)),
+        start_new_session=True,
+    )
+    try:
+        wait_for(lambda: list(out.glob(".*.tmp")), 240, "a recording being processed")
+        os.killpg(proc.pid, signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(30)
+    assert proc.returncode == code, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines and lines[-1].startswith(
+        f"agrisort-logs: error: interrupted ({said})"
+        if code == 130
+        else "agrisort-logs: error: terminated (SIGTERM)"
+    ), err
+    assert "Traceback" not in err and "SIGTERM received" not in err, err
+    assert not [p.name for p in out.iterdir() if p.name.endswith((".tmp", ".old"))]
+    assert batch_json(out)["state"] == "interrupted"

@@ -15,6 +15,11 @@ starts the cluster, so that every listener (GCS, raylet, object manager, workers
 A task asks for one CPU, and for ``spec.num_gpus`` GPUs where it runs a detector model. A worker that
 dies is retried by Ray (``max_retries``); exceptions are never retried (``retry_exceptions=False``),
 and the task function turns this tool's errors into failed results anyway.
+
+Signals stay the command line's: Ray's ``ray.init`` would install SIGTERM handlers of its own (exit 1, or
+a crash dump from its C++ core), so :func:`_ray_init` keeps the handler that was there, and Ray's failure
+signal handler is off. A batch stopped (SIGTERM, Ctrl-C) cancels its tasks and waits for them to end
+before the driver removes their staging folders (:meth:`RayExecutor.close`).
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ import contextlib
 import ipaddress
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,6 +45,11 @@ __all__ = ["LOOPBACK", "RayExecutor", "available", "create", "import_ray", "star
 LOOPBACK = "127.0.0.1"
 """The address a local cluster is bound to."""
 _CLUSTER_MODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+_QUIET_ENV = {
+    "RAY_DISABLE_FAILURE_SIGNAL_HANDLER": "1",  # no C++ stack dump on SIGTERM (driver and cluster)
+}
+_CANCEL_WAIT_S = 30.0
+"""How long a stopped batch waits for its cancelled tasks to end."""
 
 
 def available() -> None:
@@ -58,6 +70,8 @@ def import_ray() -> Any:
     Raises:
         EngineUnavailableError: Ray is not installed.
     """
+    for key, value in _QUIET_ENV.items():
+        os.environ.setdefault(key, value)  # read by ray's import, and by the processes it starts
     try:
         import ray
     except ImportError as err:
@@ -88,6 +102,65 @@ def _single_machine() -> Iterator[Any]:
             os.environ[_CLUSTER_MODE_ENV] = before
 
 
+def _ray_init(ray: Any, **kwargs: Any) -> None:
+    """``ray.init(**kwargs)`` keeping this process's SIGTERM handler (Ray would replace it with its own).
+
+    A SIGTERM while it runs goes to that handler too (the command line's: one line, exit 143); a cluster
+    half started by then is stopped.
+    """
+    utils: Any = sys.modules["ray._private.utils"]
+    constants: Any = sys.modules["ray._private.ray_constants"]
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    setter, quiet = utils.set_sigterm_handler, constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER
+    utils.set_sigterm_handler = lambda handler: None
+    constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = True
+    try:
+        ray.init(**kwargs)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            ray.shutdown()
+        raise
+    finally:
+        utils.set_sigterm_handler, constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = setter, quiet
+        if main and previous is not None and signal.getsignal(signal.SIGTERM) is not previous:
+            signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _no_sigterm_for_children() -> Iterator[None]:
+    """SIGTERM held back while the block starts processes, which keep it blocked (the mask is inherited).
+
+    A scheduler stops a job by sending SIGTERM to its whole process group: the local cluster's processes
+    (GCS, raylet, workers) would die at once, under a driver that still has to cancel its tasks and stop
+    the cluster. Ray blocks SIGINT in them for the same reason. A SIGTERM sent meanwhile to the driver
+    is delivered when the block ends.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def _interruptible(call: Any, *args: Any, **kwargs: Any) -> Any:
+    """A call into Ray whose interruption (Ctrl-C, the command line's SIGTERM) comes out as it is.
+
+    A signal handler that raises while Ray's C++ core waits leaves Ray's call returning with the
+    exception set, which Python reports as a SystemError caused by it.
+    """
+    try:
+        return call(*args, **kwargs)
+    except SystemError as err:
+        cause = err.__cause__ or err.__context__
+        if isinstance(cause, BaseException) and not isinstance(cause, Exception):
+            raise cause from None
+        raise
+
+
 def _is_loopback(address: str) -> bool:
     """Whether a cluster address names this machine's loopback (``127.0.0.1:6379``, ``localhost:6379``)."""
     host = address.split("://", 1)[-1].rsplit(":", 1)[0].strip("[]")
@@ -115,9 +188,10 @@ def start_local_cluster(num_cpus: int, temp_dir: Path | None = None, num_gpus: i
         EngineUnavailableError: Ray is not installed.
         EngineError: The cluster cannot start, or its node is not on 127.0.0.1.
     """
-    with _single_machine() as ray:
+    with _single_machine() as ray, _no_sigterm_for_children():
         try:
-            ray.init(
+            _ray_init(
+                ray,
                 num_cpus=num_cpus,
                 num_gpus=num_gpus,
                 include_dashboard=False,
@@ -127,7 +201,11 @@ def start_local_cluster(num_cpus: int, temp_dir: Path | None = None, num_gpus: i
             )
         except (RuntimeError, ConnectionError, OSError, ValueError) as err:
             raise EngineError(f"cannot start a local Ray cluster ({' '.join(str(err).split())})") from err
-    node_ip = ray.util.get_node_ip_address()
+    try:
+        node_ip = ray.util.get_node_ip_address()
+    except BaseException:  # a SIGTERM held back while the cluster started
+        ray.shutdown()
+        raise
     if node_ip != LOOPBACK:
         ray.shutdown()
         raise EngineError(f"the local Ray cluster is on {node_ip}, not on {LOOPBACK}; it was stopped")
@@ -147,12 +225,14 @@ class RayExecutor(Executor):
         ray = import_ray()
         self._ray = ray
         self._owned = False
+        self._pending: dict[Any, tuple[TaskSpec, float]] = {}
+        self._refused: list[Finished] = []
         if not ray.is_initialized():
             if settings.address:
                 loopback = _is_loopback(settings.address)
                 try:
                     with _single_machine() if loopback else contextlib.nullcontext():
-                        ray.init(address=settings.address, logging_level=logging.WARNING)
+                        _ray_init(ray, address=settings.address, logging_level=logging.WARNING)
                 except (RuntimeError, ConnectionError, OSError, ValueError) as err:
                     raise EngineError(
                         f"--address {settings.address}: cannot join the Ray cluster "
@@ -161,15 +241,17 @@ class RayExecutor(Executor):
             else:
                 start_local_cluster(max(1, settings.workers or os.cpu_count() or 1), settings.temp_dir)
             self._owned = True
-        cpus = int(ray.cluster_resources().get("CPU", 1))
+        try:
+            cpus = int(ray.cluster_resources().get("CPU", 1))
+            self._gpus = float(ray.cluster_resources().get("GPU", 0))
+        except BaseException:
+            self.close()
+            raise
         self.capacity = max(1, settings.workers or cpus)
         self._retries = max(0, settings.retries)
         self._remote = ray.remote(settings.function).options(
             num_cpus=1, max_retries=self._retries, retry_exceptions=False
         )
-        self._gpus = float(ray.cluster_resources().get("GPU", 0))
-        self._pending: dict[Any, tuple[TaskSpec, float]] = {}
-        self._refused: list[Finished] = []
 
     @property
     def running(self) -> int:
@@ -197,7 +279,7 @@ class RayExecutor(Executor):
             return out
         if not self._pending:
             return []
-        ready, _ = self._ray.wait(list(self._pending), num_returns=1)
+        ready, _ = _interruptible(self._ray.wait, list(self._pending), num_returns=1)
         out = []
         for ref in ready:
             spec, submitted = self._pending.pop(ref)
@@ -207,7 +289,7 @@ class RayExecutor(Executor):
     def _result(self, ref: Any, spec: TaskSpec, submitted: float) -> TaskResult:
         exc = self._ray.exceptions
         try:
-            result: TaskResult = self._ray.get(ref)
+            result: TaskResult = _interruptible(self._ray.get, ref)
             return result
         except exc.RayTaskError as err:  # the task function itself raised (run_task returns its errors)
             cause = err.cause if isinstance(getattr(err, "cause", None), BaseException) else err
@@ -223,11 +305,17 @@ class RayExecutor(Executor):
             return lost_worker(spec, 1 + self._retries, detail, submitted)
 
     def close(self, cancel: bool = False) -> None:
-        """Cancel what still runs (with ``cancel``); stop the cluster if this executor started it."""
-        if cancel:
-            for ref in list(self._pending):
+        """Cancel what still runs (with ``cancel``); stop the cluster if this executor started it.
+
+        Cancelled tasks are waited for (up to 30 s), so that their staging folders can be removed after.
+        """
+        refs = list(self._pending)
+        if cancel and refs:
+            for ref in refs:
                 with contextlib.suppress(Exception):  # a task that is finishing cannot be cancelled
                     self._ray.cancel(ref, force=True)
+            with contextlib.suppress(Exception):  # a cluster that is gone has nothing left to wait for
+                self._ray.wait(refs, num_returns=len(refs), timeout=_CANCEL_WAIT_S)
         self._pending.clear()
         if self._owned:
             self._ray.shutdown()
