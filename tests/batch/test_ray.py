@@ -191,3 +191,25 @@ def test_a_signal_to_the_whole_process_group_stops_the_batch_cleanly(
     assert "Traceback" not in err and "SIGTERM received" not in err, err
     assert not [p.name for p in out.iterdir() if p.name.endswith((".tmp", ".old"))]
     assert batch_json(out)["state"] == "interrupted"
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1:1", "localhost"])
+def test_an_address_where_no_cluster_listens_fails_at_once(recs: Path, tmp_path: Path, address: str) -> None:
+    out = tmp_path / "out"
+    cmd = [
+        *cli_command(tmp_path),
+        "batch",
+        str(recording_of(recs, "c")),
+        "--out",
+        str(out),
+        "--engine",
+        "ray",
+    ]
+    result = run_subprocess([*cmd, "--address", address], env=environment(HOME=str(tmp_path)))
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    errors = [line for line in lines if line.startswith("agrisort-logs: ")]
+    assert errors == lines[-1:] and errors[0].startswith(f"agrisort-logs: error: --address {address}: "), (
+        lines
+    )
+    assert not (out / "c").exists()

@@ -29,6 +29,7 @@ import ipaddress
 import logging
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -161,6 +162,26 @@ def _interruptible(call: Any, *args: Any, **kwargs: Any) -> Any:
         raise
 
 
+def _check_reachable(address: str, timeout_s: float = 10.0) -> None:
+    """Fail at once when nothing listens at a cluster's ``HOST:PORT`` (Ray would retry for minutes).
+
+    Raises:
+        EngineError: The address has no port, or nothing answers there.
+    """
+    if address == "auto":  # Ray finds the cluster this machine runs
+        return
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise EngineError(f"--address {address}: give the head's HOST:PORT, as `ray start --head` prints it")
+    try:
+        socket.create_connection((host.strip("[]") or LOOPBACK, int(port)), timeout=timeout_s).close()
+    except OSError as err:
+        raise EngineError(
+            f"--address {address}: no Ray cluster answers there ({err.strerror or err}); "
+            "check the address, or leave --address out to start a local cluster"
+        ) from err
+
+
 def _is_loopback(address: str) -> bool:
     """Whether a cluster address names this machine's loopback (``127.0.0.1:6379``, ``localhost:6379``)."""
     host = address.split("://", 1)[-1].rsplit(":", 1)[0].strip("[]")
@@ -230,6 +251,7 @@ class RayExecutor(Executor):
         if not ray.is_initialized():
             if settings.address:
                 loopback = _is_loopback(settings.address)
+                _check_reachable(settings.address)
                 try:
                     with _single_machine() if loopback else contextlib.nullcontext():
                         _ray_init(ray, address=settings.address, logging_level=logging.WARNING)
