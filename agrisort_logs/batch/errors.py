@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from agrisort_logs.errors import AgrisortLogsError, UsageError
 
-__all__ = ["BatchError", "BatchInputError", "EngineError", "EngineUnavailableError", "ManifestError"]
+__all__ = [
+    "BatchError",
+    "BatchInputError",
+    "EngineError",
+    "EngineUnavailableError",
+    "ManifestError",
+    "OutputBusyError",
+]
 
 
 class BatchError(AgrisortLogsError):
@@ -17,6 +24,10 @@ class BatchInputError(BatchError, UsageError):
 
 class ManifestError(BatchInputError):
     """A manifest (CSV or YAML) cannot be read, or a line of it is malformed."""
+
+
+class OutputBusyError(BatchInputError):
+    """Another batch is writing into the same output folder (it holds the folder's lock)."""
 
 
 class EngineError(BatchError):

@@ -112,6 +112,10 @@ class BatchReport:
         _result_fields(entry, earlier)
         entry.update(status="skipped", skip_reason=reason)
 
+    def refused(self, name: str, error: str) -> None:
+        """A recording this run did not process or merge, and why."""
+        self.entries[name].update(status="failed", error=error, error_type="OutputConflict")
+
     def finished(self, done: Finished) -> None:
         """A recording this run processed (or failed to)."""
         entry = self.entries[done.spec.name]

@@ -8,6 +8,7 @@ then merges every done recording, so it ends with the same tables as an uninterr
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -16,8 +17,9 @@ from typing import Any
 
 from agrisort_logs.batch.errors import BatchInputError
 from agrisort_logs.batch.executor import EngineSettings, Executor, create_executor, run_all
-from agrisort_logs.batch.fingerprint import fingerprint, outputs_complete, read_sidecar
+from agrisort_logs.batch.fingerprint import Fingerprint, fingerprint, outputs_complete, read_sidecar
 from agrisort_logs.batch.inputs import BatchItem
+from agrisort_logs.batch.lock import OutputLock
 from agrisort_logs.batch.progress import Progress, ProgressMode
 from agrisort_logs.batch.report import BatchReport, merge_tables
 from agrisort_logs.batch.task import TaskResult, TaskSpec, attempts_path
@@ -73,16 +75,18 @@ class Plan:
         specs: Every recording's task, in the batch's order.
         skipped: The tasks whose outputs are current: the earlier result, and why they are skipped.
         why: Why each other task is run ("" for a first run).
+        refused: The tasks not run, and why: their output folder holds another recording's outputs.
     """
 
     specs: list[TaskSpec]
     skipped: dict[str, tuple[TaskResult, str]] = field(default_factory=dict)
     why: dict[str, str] = field(default_factory=dict)
+    refused: dict[str, str] = field(default_factory=dict)
 
     @property
     def todo(self) -> list[TaskSpec]:
         """The tasks to run."""
-        return [s for s in self.specs if s.name not in self.skipped]
+        return [s for s in self.specs if s.name not in self.skipped and s.name not in self.refused]
 
 
 def _gpus(process: ProcessOptions, opts: BatchOptions) -> float:
@@ -109,7 +113,13 @@ def plan_batch(items: Sequence[BatchItem], process: ProcessOptions, opts: BatchO
         sidecar = read_sidecar(opts.out, name)
         complete = outputs_complete(opts.out / name)
         stale = fp.differs(sidecar.get("fingerprint")) if sidecar else ""
-        if sidecar and complete and not stale and not opts.force:
+        other = _other_recording(opts.out / name, item.path, sidecar, fp)
+        if other:
+            plan.refused[name] = (
+                f"{opts.out / name} holds the outputs of another recording, {other}; they were kept: "
+                "give this batch another --out, or remove that folder to replace them"
+            )
+        elif sidecar and complete and not stale and not opts.force:
             earlier = sidecar.get("result")
             result = (
                 TaskResult.from_dict(earlier) if isinstance(earlier, dict) else TaskResult(name, "", "done")
@@ -131,6 +141,60 @@ def _clean(spec: TaskSpec, local: bool) -> None:
     attempts_path(spec.out, spec.name).unlink(missing_ok=True)
     if local:
         remove_stale(spec.out / spec.name)
+
+
+def _same_path(a: str | Path, b: str | Path) -> bool:
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except (OSError, RuntimeError, ValueError):
+        return str(a) == str(b)
+
+
+def _other_recording(folder: Path, path: Path, sidecar: dict[str, Any] | None, fp: Fingerprint) -> str:
+    """The recording whose outputs ``folder`` holds, where it is not ``path`` ("" when it is, or none).
+
+    Its sidecar (or, without one, its summary) names the recording; one at another path whose input
+    fingerprint is this one's is the same recording moved.
+    """
+    if sidecar is None:
+        named, moved = _summary_recording(folder), False
+    else:
+        stored = sidecar.get("fingerprint")
+        named, moved = sidecar.get("recording"), isinstance(stored, dict) and stored.get("input") == fp.input
+    if not isinstance(named, str) or not named or moved or _same_path(named, path):
+        return ""
+    return named
+
+
+def _summary_recording(folder: Path) -> str | None:
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    named = summary.get("recording") if isinstance(summary, dict) else None
+    return named if isinstance(named, str) else None
+
+
+def _recheck(plan: Plan, report: BatchReport) -> None:
+    """Before merging: each recording's folder still holds what this batch made or skipped.
+
+    A folder that another run replaced meanwhile (``process`` into OUT, a copy) is not merged: its entry
+    fails, naming why.
+    """
+    for spec in plan.specs:
+        entry = report.entries[spec.name]
+        if entry["status"] not in ("done", "skipped"):
+            continue
+        sidecar = read_sidecar(spec.out, spec.name)
+        why = spec.fingerprint.differs(sidecar.get("fingerprint") if sidecar else None)
+        if not why and not outputs_complete(spec.out / spec.name):
+            why = "its outputs are incomplete"
+        if why:
+            report.refused(
+                spec.name,
+                f"{spec.out / spec.name} changed while the batch ran ({why}); it was not merged: "
+                "run the batch again",
+            )
 
 
 def _drop_staging(todo: list[TaskSpec], local: bool) -> None:
@@ -191,6 +255,7 @@ def run_batch(
         ManifestError: A recording's own row options do not fit together.
         EngineError, EngineUnavailableError: The engine cannot start.
         OutputError: batch.json or a merged table cannot be written.
+        OutputBusyError: Another batch is writing into the same output folder.
     """
     if not items:
         raise BatchInputError("no recordings to process")
@@ -201,6 +266,15 @@ def run_batch(
         raise BatchInputError(f"--out {out}: cannot create the folder ({err.strerror})") from err
     if not out.is_dir():
         raise BatchInputError(f"--out {out}: not a folder")
+    with OutputLock(out):
+        return _locked(items, process, opts, executor)
+
+
+def _locked(
+    items: Sequence[BatchItem], process: ProcessOptions, opts: BatchOptions, executor: Executor | None
+) -> BatchReport:
+    """:func:`run_batch` once it holds the output folder's lock."""
+    out = opts.out
     plan = plan_batch(items, process, opts)
     # the largest recordings first (stable: same sizes keep the batch's order), so that the last ones to
     # run are short and the workers finish close together (longest-processing-time-first scheduling)
@@ -210,6 +284,8 @@ def run_batch(
         entry = report.add(spec.name, str(spec.path))
         if spec.name in plan.skipped:
             report.skipped(spec.name, *plan.skipped[spec.name])
+        elif spec.name in plan.refused:
+            report.refused(spec.name, plan.refused[spec.name])
         else:
             entry["redo_reason"] = plan.why.get(spec.name) or None
     local = opts.engine == "local" or opts.engine_settings.address is None
@@ -219,6 +295,7 @@ def run_batch(
     try:
         if todo:
             _run(executor, opts, todo, report, Progress(len(items), len(plan.skipped), opts.progress))
+        _recheck(plan, report)
         ok = report.names("done", "skipped")
         row_maps = [s.options.rows.row_map for s in plan.specs if s.name in ok]
         report.merged = merge_tables(out, ok, [Path(p) for p in row_maps if p is not None], report.settings)

@@ -65,7 +65,9 @@ def test_every_recording_is_processed_and_the_corrupt_one_fails_alone(
     done = [e for e in printed["recordings"] if e["status"] == "done"]
     assert all(e["timings_s"]["task"] > 0 and e["worker"]["peak_rss_mb"] > 0 for e in done)
     assert len({e["worker"]["pid"] for e in done}) == 2  # two workers, each reused
-    assert sorted(p.name for p in (out / ".batch").iterdir()) == [f"{n}.json" for n in GOOD]
+    assert sorted(p.name for p in (out / ".batch").iterdir() if p.name != "lock") == [
+        f"{n}.json" for n in GOOD
+    ]
 
 
 def test_the_merged_tables_are_the_recordings_tables_merged_as_yield_does(
