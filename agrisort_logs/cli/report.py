@@ -59,6 +59,42 @@ def register(sub: Any) -> None:
     r.set_defaults(run=run)
 
 
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def _check_targets(args: argparse.Namespace) -> None:
+    """What the report writes is neither what it reads nor written twice.
+
+    Raises:
+        UsageError: A file to write is in a processed folder, is one of OUT's tables or reports, or two
+            options name the same file.
+        ProcessedFolderError: OUT holds no processed folder.
+    """
+    from agrisort_logs.report.folders import processed_folders
+    from agrisort_logs.write.outputs import OUTPUT_FILES
+
+    folders = [f.resolve() for f in processed_folders(args.out)]
+    out = args.out.resolve()
+    targets = [("--html", args.html), ("--notebook", args.notebook), ("--figures", args.figures)]
+    seen: dict[Path, str] = {}
+    for flag, path in targets:
+        if path is None:
+            continue
+        where = path.resolve()
+        inside = next((f for f in folders if _inside(where, f)), None)
+        if inside is not None:
+            raise UsageError(
+                f"{flag} {path}: is in the processed folder {inside}, which the report reads; "
+                "write the report outside it"
+            )
+        if _inside(where, out) and where.name in OUTPUT_FILES | {"batch.json"}:
+            raise UsageError(f"{flag} {path}: is one of the files the report reads; give another file name")
+        if where in seen:
+            raise UsageError(f"{flag} {path}: {seen[where]} writes the same file; give each its own")
+        seen[where] = flag
+
+
 def run(args: argparse.Namespace) -> int:
     """Execute the notebook on OUT; write the page (and the figures and notebook asked for)."""
     from agrisort_logs.report.notebook import FIGURE_FILES, require_extra, run_notebook, write_notebook
@@ -66,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     require_extra()
     if args.html.is_dir():
         raise UsageError(f"--html {args.html}: is a folder; give the page's file name (report.html)")
+    _check_targets(args)
     nb = run_notebook(args.out, args.html, args.figures, recording=args.recording)
     written = [args.html]
     if args.notebook is not None:

@@ -303,6 +303,29 @@ def test_html_that_is_a_folder_is_a_usage_error(
     assert "is a folder" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--html", "{folder}/tracks.parquet"], "--html {folder}/tracks.parquet: is in the processed folder"),
+        (["--notebook", "{folder}/summary.json"], "--notebook {folder}/summary.json: is in the processed"),
+        (["--figures", "{folder}"], "--figures {folder}: is in the processed folder"),
+        (["--html", "{tmp}/r.x", "--notebook", "{tmp}/r.x"], "--notebook {tmp}/r.x: --html writes the same"),
+    ],
+)
+def test_report_never_writes_over_what_it_reads_or_twice_over_one_file(
+    tmp_path: Path, demo_folder: Path, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    folder = tmp_path / "processed"
+    shutil.copytree(demo_folder, folder)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    argv = [f.format(folder=folder, tmp=tmp_path) for f in flags]
+    assert run_report([str(folder), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message.format(folder=folder, tmp=tmp_path) in err, err
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert not (tmp_path / "r.x").exists()
+
+
 def test_without_the_extra_report_names_it(
     monkeypatch: pytest.MonkeyPatch, demo_folder: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
