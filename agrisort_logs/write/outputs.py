@@ -97,7 +97,12 @@ def remove_stale(final: Path, any_process: bool = False) -> list[Path]:
         return removed
     for entry in entries:
         m = pattern.match(entry.name)
-        if m and entry.is_dir() and not entry.is_symlink() and (any_process or not _pid_alive(int(m.group(1)))):
+        if (
+            m
+            and entry.is_dir()
+            and not entry.is_symlink()
+            and (any_process or not _pid_alive(int(m.group(1))))
+        ):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed
