@@ -303,6 +303,9 @@ class _Run:
             else:
                 summary.rows[str(r["row_id"])] = int(r["bunches"])
         summary.sensors = self.sensors.report()
+        why = self.sensors.why_unassigned() if summary.bunches else ""
+        if why and summary.unassigned_bunches == summary.bunches:
+            log.warning("%s: every bunch (%d) is in no row: %s", self.rec.path, summary.bunches, why)
 
     def _placing(self) -> tuple[str, Intrinsics, CameraSide] | None:
         """The depth camera, its intrinsics at its image size and its side, where all are known."""

@@ -240,7 +240,44 @@ class Sensors:
         if o.row_from_metadata:
             meta = dict(self.rec.metadata())
             return RowTimeline.single(row_from_metadata(meta, o.row_from_metadata, self.rec.path))
-        return RowTimeline.single(o.row_id or self.name)
+        if o.row_id:
+            return RowTimeline.single(o.row_id)
+        if o.gnss_topic and o.row_map:  # the rows are the map's: a bunch without a position has none
+            return RowTimeline([], [])
+        return RowTimeline.single(self.name)
+
+    def why_unassigned(self) -> str:
+        """Why no bunch got a row, as far as the row sources tell ("" when they do not say)."""
+        o = self.options
+        if o.gnss_topic and o.row_map:
+            fixes, usable = len(self._fixes[0]), self.gnss_usable()
+            if not fixes:
+                return f"no NavSatFix message on {o.gnss_topic}"
+            if not usable:
+                return (
+                    f"none of the {fixes} fixes on {o.gnss_topic} is usable (no fix, or a position that is "
+                    "not finite)"
+                )
+            return (
+                f"no position of the {usable} usable fixes on {o.gnss_topic} is within "
+                f"{o.gnss_tolerance_m:g} m of a row line of {o.row_map} (check that the map is of this "
+                "vineyard and its coordinates are [longitude, latitude], as GeoJSON has them)"
+            )
+        if o.row_topic:
+            if not self._rows[0]:
+                return f"no message on {o.row_topic}"
+            return f"every row value on {o.row_topic} is empty or came after the bunches were seen"
+        if o.rows_csv:
+            return (
+                f"no time range of {o.rows_csv} for {self.name} covers the bunches' stamps (check its "
+                "recording names, dates and times)"
+            )
+        return ""
+
+    def gnss_usable(self) -> int:
+        """The GNSS fixes that are kept (a fix, a finite position in range)."""
+        track = self.gnss()
+        return 0 if track is None else len(track.stamps_ns)
 
     def gnss(self) -> GnssTrack | None:
         """The robot's fixes (None without a GNSS topic)."""
@@ -257,6 +294,7 @@ class Sensors:
             "row_messages": len(self._rows[0]),
             "gnss_topic": self.options.gnss_topic,
             "gnss_fixes": len(self._fixes[0]),
+            "gnss_fixes_usable": self.gnss_usable() if self.options.gnss_topic else 0,
             "row_map": str(self.options.row_map) if self.options.row_map else None,
             "depth_topic": self.depth_topic,
             "camera_info_topic": self.camera_info_topic,
