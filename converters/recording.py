@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, frame_paths, read_detections, read_sequence_info
+from agrisort_logs.pipeline.sequence import check_declared_frames
 from converters.errors import ConversionError
 from converters.formats import FORMATS
 from converters.frames import (
@@ -179,8 +180,11 @@ def sequence_to_recording(
         dets = (
             read_detections(seq_dir / "det" / "det.txt", info.length) if detections_topic is not None else {}
         )
+        check_declared_frames(info, max_frames)
     except AgrisortLogsError as err:
-        hint = "; pass detections_topic=None for images only" if "det.txt" in str(err) else ""
+        hint = (
+            "; fix det/det.txt, or move it aside to convert the images alone" if "det.txt" in str(err) else ""
+        )
         raise ConversionError(f"{err}{hint}") from err
     paths = frame_paths(info)
     if max_frames is not None:

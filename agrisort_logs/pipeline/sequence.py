@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -13,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agrisort_logs.count import stitch_rows
-from agrisort_logs.errors import FrameError
+from agrisort_logs.errors import FrameError, SequenceError
 from agrisort_logs.mot import (
     FrameDetections,
     ResultRow,
@@ -31,6 +32,7 @@ __all__ = [
     "FrameMotion",
     "SequenceRun",
     "backfill_rows",
+    "check_declared_frames",
     "iter_frames",
     "read_frame",
     "track_frames",
@@ -112,6 +114,36 @@ def read_frame(path: Path) -> NDArray[np.uint8]:
     if not data:
         raise FrameError("the file is empty")
     return decode_encoded(data, cv2.IMREAD_COLOR)
+
+
+def check_declared_frames(info: SequenceInfo, upto: int | None = None) -> None:
+    """Bound the frames seqinfo.ini declares by the images the sequence holds, before any is read.
+
+    seqLength (or ``upto``, the frames to be read, where fewer) may not pass the highest-numbered image
+    (``NNNNNN<imExt>`` in imDir), and there must be an image per 1000 of its frames: a few missing or
+    corrupt images are tracked without them, but a seqLength of billions never lists billions of paths.
+
+    Raises:
+        SequenceError: seqLength is below 1 or beyond what the images hold.
+    """
+    ini, folder = info.path / "seqinfo.ini", info.path / info.im_dir
+    if info.length < 1:
+        raise SequenceError(f"{ini}: seqLength={info.length}; it must be 1 or more")
+    frames = info.length if upto is None else max(0, min(upto, info.length))
+    last = count = 0
+    try:
+        with os.scandir(folder) as entries:
+            for entry in entries:
+                stem, ext = os.path.splitext(entry.name)
+                if ext == info.im_ext and stem.isdigit() and len(stem) <= 12:
+                    last, count = max(last, int(stem)), count + 1
+    except OSError as err:
+        raise SequenceError(f"{folder}: cannot list the images ({err.strerror or err})") from err
+    if frames > last or frames > 1000 * count:
+        raise SequenceError(
+            f"{ini}: seqLength={info.length}, but {folder} holds {count} images (the last one frame {last}); "
+            "fix seqLength (the number of frames)"
+        )
 
 
 def iter_frames(info: SequenceInfo, run: SequenceRun) -> Iterator[NDArray[np.uint8] | None]:
@@ -216,6 +248,7 @@ def track_sequence(
     """
     from dataclasses import replace
 
+    check_declared_frames(info)
     dets = read_detections(detections_file or info.path / "det" / "det.txt", info.length)
     tracker = AgriSORT(replace(config, fps=info.frame_rate))
     run = SequenceRun(info.name)

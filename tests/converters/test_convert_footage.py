@@ -134,7 +134,7 @@ def test_png_images_stay_png(tmp_path: Path) -> None:
 def test_real_mot_sequences(tmp_path: Path, name: str) -> None:
     seq = MOT17 / name
     frames = len(list((seq / "img1").glob("*.jpg")))  # a few of the sequence's frames are kept
-    with pytest.raises(ConversionError, match="image not found"):
+    with pytest.raises(ConversionError, match=rf"seqLength=\d+, but .*img1 holds {frames} images"):
         convert(seq, tmp_path / "all.mcap")
     result = convert(seq, tmp_path / f"{name}.mcap", options=ConvertOptions(max_frames=frames))
     assert result.source == "mot-sequence" and result.details["frames"] == frames

@@ -4,6 +4,7 @@ with the real readers (mcap + mcap_ros2, rosbags)."""
 from __future__ import annotations
 
 import re
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -341,7 +342,12 @@ def test_missing_image_and_missing_det_txt(seq: Path, tmp_path: Path) -> None:
     (short / "img1" / "000001.jpg").write_bytes((seq / "img1" / "000001.jpg").read_bytes())
     with pytest.raises(ConversionError, match=re.escape("det.txt")):
         sequence_to_recording(short, tmp_path / "a.mcap")
-    with pytest.raises(ConversionError, match=re.escape("000002.jpg")):
+    with pytest.raises(
+        ConversionError, match=r"seqLength=6, but .*img1 holds 1 images \(the last one frame 1\)"
+    ):
+        sequence_to_recording(short, tmp_path / "a.mcap", detections_topic=None)
+    (short / "img1" / "000006.jpg").write_bytes((seq / "img1" / "000006.jpg").read_bytes())
+    with pytest.raises(ConversionError, match=re.escape("000002.jpg")):  # frame 6 is there, 2 to 5 not
         sequence_to_recording(short, tmp_path / "a.mcap", detections_topic=None)
     info = sequence_to_recording(short, tmp_path / "a.mcap", detections_topic=None, max_frames=1)
     assert info.frames == 1
@@ -394,3 +400,31 @@ def test_frame_stream_errors_leave_no_output(seq: Path, tmp_path: Path, fmt: str
     with pytest.raises(ConversionError, match="first frame was 64x48"):
         write_frames_recording([(0, img, *none), (1, img[:10], *none)], out, fps=FPS, fmt=fmt, image="png")
     assert not out.parent.exists() or list(out.parent.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["convert", "track"])
+def test_a_seqlength_of_billions_fails_at_once_naming_it(
+    seq: Path, tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from agrisort_logs.cli import main
+
+    big = tmp_path / "Big"
+    shutil.copytree(seq, big)
+    ini = big / "seqinfo.ini"
+    ini.write_text(re.sub(r"seqLength=\d+", "seqLength=4000000000", ini.read_text()))
+    argv = (
+        [str(big), str(tmp_path / "big.mcap")] if command == "convert" else [str(big), "--out", str(tmp_path)]
+    )
+    assert main([command, *argv]) == (2 if command == "convert" else 1)  # track: that sequence failed
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{ini}: seqLength=4000000000, but" in err[0], err
+    assert not (tmp_path / "big.mcap").exists() and not (tmp_path / "Big.txt").exists()
+
+
+def test_a_malformed_det_txt_hint_names_what_the_command_line_can_do(seq: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "Bad"
+    shutil.copytree(seq, bad)
+    (bad / "det" / "det.txt").write_text("1,-1,x,2,3,4,0.9\n")
+    with pytest.raises(ConversionError, match="move it aside to convert the images alone") as caught:
+        sequence_to_recording(bad, tmp_path / "a.mcap")
+    assert "detections_topic" not in str(caught.value)
