@@ -276,7 +276,9 @@ def _locate(err: ValueError, texts: list[str], numbers: NDArray[np.int64]) -> Mo
     )
 
 
-def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDetections]:
+def read_detections(
+    path: Path, length: int | None = None, dropped: dict[str, int] | None = None
+) -> dict[int, FrameDetections]:
     """Read a MOT det.txt (frame, id, x, y, w, h, score, ...), keyed by 1-based frame.
 
     Rows the tracker cannot use (a value in the first seven columns that is not a finite number, or a
@@ -285,6 +287,8 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
     Args:
         path: The file.
         length: When given, frames beyond it are an error.
+        dropped: When given, the rows dropped are added to it, by reason ("not finite", "empty or
+            negative size", as :data:`agrisort_logs.detect.validate.DROP_REASONS` names them).
 
     Returns:
         Frame -> its detections, boxes as [x1, y1, x2, y2]; frames without detections are absent.
@@ -300,7 +304,7 @@ def read_detections(path: Path, length: int | None = None) -> dict[int, FrameDet
         raise DetectionFileError(
             f"{path}: malformed ({err}); expected lines frame,id,x,y,w,h,score[,...]"
         ) from err
-    raw = _usable_detections(path, rows)
+    raw = _usable_detections(path, rows, {} if dropped is None else dropped)
     if raw.size == 0:
         return {}
     frames = raw[:, 0]
@@ -325,12 +329,16 @@ _LINES_NAMED = 5
 """How many line numbers of dropped rows a warning names."""
 
 
-def _usable_detections(path: Path, rows: MotRows) -> NDArray[np.float64]:
+def _usable_detections(path: Path, rows: MotRows, dropped: dict[str, int]) -> NDArray[np.float64]:
     """The rows with finite values and a positive width and height; warn once about the others."""
     raw = rows.values
     bad = ~np.isfinite(raw).all(axis=1)
     with np.errstate(invalid="ignore"):
-        bad |= ~(raw[:, 4] > 0) | ~(raw[:, 5] > 0)
+        empty = ~bad & (~(raw[:, 4] > 0) | ~(raw[:, 5] > 0))
+    for reason, n in (("not finite", int(bad.sum())), ("empty or negative size", int(empty.sum()))):
+        if n:
+            dropped[reason] = dropped.get(reason, 0) + n
+    bad |= empty
     if not bad.any():
         return raw
     lines = rows.line_numbers[bad]

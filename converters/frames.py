@@ -60,7 +60,8 @@ class SideTopic:
         topic: Its name.
         msgtype: Its message type (``pkg/msg/Type``, in the recording's type store).
         message: ``(store, ros_version, frame index, stamp_ns)`` -> the message object to write just before
-            that frame's image, logged at its stamp, or None for none at that frame.
+            that frame's image, logged at its stamp, or None for none at that frame; bytes are written
+            as they are (a message as a faulty driver serialized it).
     """
 
     topic: str
@@ -213,7 +214,7 @@ def write_source_frames(
             for ch, side in zip(side_ch, side_topics, strict=True):
                 obj = side.message(store, ros_version, k, stamp)
                 if obj is not None:
-                    write(ch, stamp, bytes(serialize(obj, side.msgtype)))
+                    write(ch, stamp, obj if isinstance(obj, bytes) else bytes(serialize(obj, side.msgtype)))
             write(image_ch, stamp, data)
             written += 1
             if detections_topic:

@@ -225,6 +225,9 @@ def _field(obj: Any, key: str, default: Any = None) -> Any:
     return getattr(obj, key, default)
 
 
+_MIN_FOCAL_PX, _MAX_FOCAL_PX = 1.0, 1e7  # a focal length in pixels outside these is no calibration
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     """A pinhole camera's intrinsics, in the pixels of an image ``width`` x ``height``.
@@ -269,12 +272,16 @@ class Intrinsics:
             rw, rh = int(_field(roi, "width", 0)), int(_field(roi, "height", 0))
         except (TypeError, ValueError) as err:
             raise CameraInfoError(f"camera info is malformed ({err}); check the camera info topic") from err
-        if m.size != 9 or not np.isfinite(m).all():
+        if m.size != 9:
             raise CameraInfoError(f"camera info has no 3x3 camera matrix (K/k has {m.size} values)")
-        if m[0] <= 0 or m[4] <= 0:
+        if not (
+            np.isfinite(m).all()
+            and _MIN_FOCAL_PX <= m[0] <= _MAX_FOCAL_PX
+            and _MIN_FOCAL_PX <= m[4] <= _MAX_FOCAL_PX
+        ):
             raise CameraInfoError(
-                f"camera info has focal lengths fx={m[0]}, fy={m[4]}: the camera is not calibrated; "
-                "record a calibrated camera info topic or give the intrinsics"
+                f"camera info has focal lengths fx={m[0]:g}, fy={m[4]:g}: the camera is not calibrated; "
+                "record a calibrated camera info topic, or name one with --camera-info-topic"
             )
         if width <= 0 or height <= 0:
             raise CameraInfoError(f"camera info has no image size ({width}x{height})")

@@ -87,6 +87,8 @@ class DetectionSource(ABC):
         self.pending_bytes = 0
         self.topic_ids: frozenset[int] = frozenset()
         self.frames_without_detections = 0
+        self.dropped: dict[str, int] = {}
+        """Detections dropped before any frame (a det.txt's unusable rows), by reason."""
 
     @property
     @abstractmethod

@@ -28,7 +28,7 @@ class FileDetections(DetectionSource):
     def __init__(self, path: Path, max_pending: int = 64, max_pending_bytes: int = 64 << 20) -> None:
         super().__init__(max_pending, max_pending_bytes)
         self.path = path
-        self._frames = read_detections(path)
+        self._frames = read_detections(path, dropped=self.dropped)
 
     @property
     def description(self) -> str:

@@ -139,6 +139,8 @@ class Camera:
             s.merges = [asdict(m) for m in self.stitched.merges]
         s.motion_failures = self.tracker.motion_failures
         s.frames_without_detections = self.source.frames_without_detections
+        for reason, n in self.source.dropped.items():
+            s.detections_dropped[reason] = s.detections_dropped.get(reason, 0) + n
         s.pairing = self.source.pairing()
         for warning in self.source.finish(s.frames_read):
             log.warning("%s: %s: %s", path, self.info.topic, warning)

@@ -165,6 +165,8 @@ class Sensors:
         self.depth_frames = 0
         self.depth_frames_bad = 0
         self.boxes_measured = 0
+        self.skipped: dict[str, int] = {}
+        """Messages of each stream (row, gnss, depth, info) that could not be used."""
 
     def _depth_topic(self) -> str | None:
         asked = self.options.depth_topic
@@ -202,12 +204,37 @@ class Sensors:
                 img = image_message(info.msgtype, obj, encoding=info.encoding)
                 self.depth.add(img.stamp_ns or msg.log_time, decode_depth(img))
                 self.depth_frames += 1
-        except (MessageError, FrameError, EncodingError, CameraInfoError, AttributeError) as err:
+        except (
+            MessageError,
+            FrameError,
+            EncodingError,
+            CameraInfoError,
+            AttributeError,
+            TypeError,
+            ValueError,
+        ) as err:
             if role == "depth":
                 self.depth_frames_bad += 1
-            if role == "info" or (role == "depth" and isinstance(err, EncodingError)):
+            if role == "depth" and isinstance(err, EncodingError):
                 raise type(err)(f"{self.rec.path}: {info.topic}: {err}") from err
-            log.warning("%s: a %s message on %s skipped: %s", self.rec.path, role, info.topic, err)
+            self.skipped[role] = self.skipped.get(role, 0) + 1
+            if self.skipped[role] > 1:  # one warning per stream; summary.json counts them all
+                return
+            if role == "info":  # no sizes until a usable one comes; the rest of the recording is kept
+                log.warning(
+                    "%s: %s: %s; bunch sizes stay empty until a usable one comes",
+                    self.rec.path,
+                    info.topic,
+                    err,
+                )
+                return
+            log.warning(
+                "%s: a %s message on %s skipped: %s (any more are counted in summary.json, sensors.skipped)",
+                self.rec.path,
+                role,
+                info.topic,
+                err,
+            )
 
     def sizes(
         self, stamp_ns: int, boxes: NDArray[np.float64], image_size: tuple[int, int]
@@ -298,6 +325,7 @@ class Sensors:
             "row_map": str(self.options.row_map) if self.options.row_map else None,
             "depth_topic": self.depth_topic,
             "camera_info_topic": self.camera_info_topic,
+            "skipped": dict(sorted(self.skipped.items())),
             "depth_frames": self.depth_frames,
             "depth_frames_skipped": self.depth_frames_bad,
             "boxes_with_depth": self.boxes_measured,

@@ -420,12 +420,14 @@ def test_intrinsics_from_json_dict() -> None:
     [
         ({"k": [0.0] * 9, "width": 640, "height": 480}, "not calibrated"),
         ({"k": [610.0, 0, 320, 0, 0, 240, 0, 0, 1], "width": 640, "height": 480}, "not calibrated"),
+        ({"k": [float("nan")] * 9, "width": 640, "height": 480}, "not calibrated"),
+        ({"k": [1e-300, 0, 320, 0, 1e-300, 240, 0, 0, 1], "width": 640, "height": 480}, "not calibrated"),
         ({"k": [], "width": 640, "height": 480}, "no 3x3 camera matrix"),
         ({"width": 640, "height": 480}, "no 3x3 camera matrix"),
         ({"k": K, "width": 0, "height": 0}, "no image size"),
         ({"k": ["a"] * 9, "width": 640, "height": 480}, "malformed"),
     ],
-    ids=["zero-k", "zero-fy", "empty-k", "no-k", "no-size", "not-numbers"],
+    ids=["zero-k", "zero-fy", "nan-k", "tiny-focal", "empty-k", "no-k", "no-size", "not-numbers"],
 )
 def test_bad_camera_info(msg: dict[str, Any], needle: str) -> None:
     with pytest.raises(CameraInfoError, match=needle):
