@@ -22,6 +22,7 @@ from agrisort_logs import __version__
 from agrisort_logs.batch.executor import Finished
 from agrisort_logs.batch.task import TaskResult
 from agrisort_logs.files import write_atomic
+from agrisort_logs.finite import finite_json
 
 __all__ = ["BATCH_FILE", "BUNCHES_FILE", "YIELD_FILE", "BatchReport", "merge_tables"]
 
@@ -164,7 +165,7 @@ class BatchReport:
 
     def to_json(self) -> str:
         """The report as indented JSON."""
-        return json.dumps(self.as_dict(), indent=2, default=str)
+        return json.dumps(finite_json(self.as_dict()), indent=2, default=str, allow_nan=False)
 
     def write(self) -> None:
         """Write ``OUT/batch.json`` whole or not at all.

@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from agrisort_logs.count.errors import BunchesFileError, BunchesTableError, TracksTableError
+from agrisort_logs.finite import finite_table
 
 if TYPE_CHECKING:
     from agrisort_logs.count.rowmap import RowMap
@@ -360,6 +361,6 @@ def read_bunches(path: Path) -> pa.Table:
             f"{path}: cannot read as Parquet ({err}); process the recording again"
         ) from err
     try:
-        return conform_bunches(table)
+        return conform_bunches(finite_table(table))
     except BunchesTableError as err:
         raise BunchesFileError(f"{path}: {err}") from err

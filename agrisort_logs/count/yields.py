@@ -23,6 +23,7 @@ from agrisort_logs.count.bunches import BUNCHES_SCHEMA, bunch_cameras, conform_b
 from agrisort_logs.count.errors import BunchesTableError
 from agrisort_logs.errors import OutputError
 from agrisort_logs.files import atomic_path
+from agrisort_logs.finite import finite_json, finite_table
 
 if TYPE_CHECKING:
     from agrisort_logs.count.rowmap import RowMap
@@ -183,7 +184,7 @@ def _short(value: float) -> float:
 def yield_records(table: pa.Table) -> list[dict[str, Any]]:
     """The yield table's rows as JSON-ready dicts (float32 values rounded to 6 significant digits)."""
     floats = [f.name for f in YIELD_SCHEMA if f.type == _F32]
-    records: list[dict[str, Any]] = table.to_pylist()
+    records: list[dict[str, Any]] = finite_table(table).to_pylist()
     for rec in records:
         for name in floats:
             if rec.get(name) is not None:
@@ -199,7 +200,12 @@ def yield_json(table: pa.Table) -> str:
         "bunches": sum(r["bunches"] for r in records),
         "unassigned": sum(r["bunches"] for r in records if r["unassigned"]),
     }
-    return json.dumps(payload, indent=2)
+    return json.dumps(finite_json(payload), indent=2, allow_nan=False)
+
+
+def _md(text: object) -> str:
+    """Text as one markdown table cell: on one line, its ``|`` escaped (a row id cannot forge a row)."""
+    return " ".join(str(text).split()).replace("\\", "\\\\").replace("|", "\\|")
 
 
 def _cell(value: float | None, digits: int) -> str:
@@ -217,18 +223,19 @@ def yield_markdown(table: pa.Table) -> str:
         "| sides |",
         "|" + "---|" * 9,
     ]
-    records = table.to_pylist()
+    records = finite_table(table).to_pylist()
     for r in records:
         lines.append(
-            f"| {'(unassigned)' if r['unassigned'] else r['row_id']} | {r['bunches']} "
+            f"| {'(unassigned)' if r['unassigned'] else _md(r['row_id'])} | {r['bunches']} "
             f"| {_cell(r['bunches_per_m'], 2)} | {_cell(r['row_length_m'], 1)} "
             f"| {_cell(r['median_width_cm'], 1)} | {_cell(r['median_height_cm'], 1)} "
-            f"| {_cell(r['median_distance_m'], 2)} | {', '.join(r['recordings'])} | {', '.join(r['sides'])} |"
+            f"| {_cell(r['median_distance_m'], 2)} | {_md(', '.join(r['recordings']))} "
+            f"| {_md(', '.join(r['sides']))} |"
         )
     recordings = sorted({name for r in records for name in r["recordings"]})
     total = sum(r["bunches"] for r in records)
     lines.append(f"| total | {total} | | | | | | {len(recordings)} recording(s) | |")
-    several = [r["row_id"] or "(unassigned)" for r in records if not r["sides_merged"]]
+    several = [_md(r["row_id"] or "(unassigned)") for r in records if not r["sides_merged"]]
     if several:
         lines.append("")
         lines.append(
@@ -254,6 +261,7 @@ def write_table(table: pa.Table, path: Path, settings: Mapping[str, Any]) -> Non
     Raises:
         OutputError: The file cannot be written.
     """
+    table = finite_table(table)
     meta = dict(table.schema.metadata or {})
     meta[METADATA_VERSION.encode()] = __version__.encode()
     meta[METADATA_SETTINGS.encode()] = json.dumps(dict(settings), sort_keys=True, default=str).encode()

@@ -9,6 +9,7 @@ from typing import Any
 
 from agrisort_logs.errors import OutputError
 from agrisort_logs.files import atomic_path
+from agrisort_logs.finite import finite_json
 
 __all__ = ["CameraSummary", "ProcessSummary", "write_summary"]
 
@@ -65,7 +66,7 @@ class ProcessSummary:
 
     def to_json(self, indent: int | None = 2) -> str:
         """The summary as JSON, indented by ``indent`` (None: on one line, as JSON lines need)."""
-        return json.dumps(asdict(self), indent=indent, sort_keys=False)
+        return json.dumps(finite_json(asdict(self)), indent=indent, sort_keys=False, allow_nan=False)
 
 
 def write_summary(path: Path, summary: ProcessSummary) -> None:

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.errors import OutputError
 from agrisort_logs.files import temp_beside
+from agrisort_logs.finite import finite_table
 from tracker import RowFrame, Tracks
 from tracker.boxes import xyxy_to_xywh
 
@@ -120,7 +121,7 @@ class TableWriter:
         if self._writer is None or not self._cols[self.schema.names[0]]:
             return
         batch = pa.RecordBatch.from_pydict(self._cols, schema=self.schema)
-        self._writer.write_batch(batch)
+        self._writer.write_batch(finite_table(batch))
         self._cols = {name: [] for name in self.schema.names}
 
     def commit(self) -> None:
