@@ -72,7 +72,13 @@ class RowMap:
                 if len(xy) < 2:
                     raise RowMapError(f"{source}: row {row_id}: a line needs at least two points")
                 x, y = self._to_local.transform(xy[:, 0], xy[:, 1])
-                lines.append(shapely.linestrings(np.column_stack([x, y])))
+                line = shapely.linestrings(np.column_stack([x, y]))
+                if not shapely.is_simple(line):
+                    raise RowMapError(
+                        f"{source}: row {row_id}: the line crosses or goes back over itself; draw the row "
+                        "as one line along it, end to end"
+                    )
+                lines.append(line)
             geom = lines[0] if len(lines) == 1 else shapely.multilinestrings(lines)
             if not float(shapely.length(geom)) > 0:
                 raise RowMapError(f"{source}: row {row_id}: the line has zero length; give its two ends")
@@ -109,6 +115,11 @@ class RowMap:
         except json.JSONDecodeError as err:
             raise RowMapError(
                 f"{p}: not JSON ({err.msg} at line {err.lineno} column {err.colno}); give a GeoJSON row map"
+            ) from err
+        except (RecursionError, ValueError) as err:
+            raise RowMapError(
+                f"{p}: not a row map this tool can read (JSON nested too deep, or a number of thousands of "
+                "digits); give a GeoJSON row map"
             ) from err
         if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
             kind = doc.get("type") if isinstance(doc, dict) else type(doc).__name__

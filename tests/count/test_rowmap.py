@@ -270,6 +270,36 @@ def test_from_geojson_unreadable(tmp_path: Path) -> None:
         RowMap.from_geojson(bad)
 
 
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"type": "FeatureCollection", "features": [' + "[" * 200_000 + "]" * 200_000 + "]}",
+        '{"type": "FeatureCollection", "features": [], "n": ' + "9" * 5000 + "}",
+    ],
+    ids=["nested-200000-deep", "5000-digit-integer"],
+)
+def test_from_geojson_json_it_cannot_hold(tmp_path: Path, text: str) -> None:
+    path = tmp_path / "rows.geojson"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(RowMapError, match="not a row map this tool can read") as info:
+        RowMap.from_geojson(path)
+    assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
+
+
+def test_a_self_crossing_row_line_is_refused(tmp_path: Path) -> None:
+    lon, lat = row_start(0)
+    a, b = move(lon, lat, BEARING, 2.0), move(lon, lat, BEARING + 90, 1.0)
+    c = move(b[0], b[1], BEARING, 2.0)
+    crossing = [[lon, lat], list(c), list(b), list(a)]  # a bow tie: its second leg crosses its fourth
+    path = write_map(tmp_path, [feature("A", line(crossing))])
+    with pytest.raises(RowMapError, match="row A: the line crosses or goes back over itself"):
+        RowMap.from_geojson(path)
+    back = [[lon, lat], list(a), [lon, lat], list(a)]  # walked back and forth: 3 times its length
+    path = write_map(tmp_path, [feature("B", line(back))])
+    with pytest.raises(RowMapError, match="row B: the line crosses or goes back over itself"):
+        RowMap.from_geojson(path)
+
+
 # --- GNSS -------------------------------------------------------------------------------------------
 
 
