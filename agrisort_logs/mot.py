@@ -18,6 +18,8 @@ from agrisort_logs.files import write_atomic
 from tracker.boxes import xywh_to_xyxy
 
 __all__ = [
+    "MAX_FRAME",
+    "MAX_TRACK_ID",
     "MOT_COLUMNS",
     "FrameDetections",
     "MotDialect",
@@ -139,6 +141,10 @@ def frame_paths(info: SequenceInfo) -> list[Path]:
     return [folder / f"{k:06d}{info.im_ext}" for k in range(1, info.length + 1)]
 
 
+MAX_FRAME = 10_000_000
+"""The highest frame number a MOT file may name (four days at 30 fps); scorers size arrays by it."""
+MAX_TRACK_ID = 2**31 - 1
+"""The highest track id a MOT file may name (a 32-bit id)."""
 MOT_COLUMNS = 7
 """Leading columns every MOT row has and :func:`parse_mot_rows` reads: frame, id, x, y, w, h, conf/score."""
 

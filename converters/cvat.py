@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from agrisort_logs.files import temp_folder_beside
+from agrisort_logs.mot import MAX_FRAME, MAX_TRACK_ID
 from converters.errors import CvatExportError
 from converters.images import IMAGE_SUFFIXES
 
@@ -149,7 +150,13 @@ def _rows(src: Path, text: str) -> Iterator[tuple[int, list[float]]]:
             values = [float(f) for f in fields[:9]]
         except ValueError:
             values = []
-        if len(values) < 6 or not np.isfinite(values).all() or values[0] < 1 or values[0] != int(values[0]):
+        if (
+            len(values) < 6
+            or not np.isfinite(values).all()
+            or not 1 <= values[0] <= MAX_FRAME
+            or values[0] != int(values[0])
+            or abs(values[1]) > MAX_TRACK_ID
+        ):
             raise CvatExportError(
                 f"{src}: gt/gt.txt line {n} is not frame,track,x,y,w,h,not_ignored,class,visibility "
                 f"({line.strip()[:60]!r}); export again as MOT 1.1"

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agrisort_logs.errors import EvaluationError
-from agrisort_logs.mot import MotFormatError, MotRows, parse_mot_rows
+from agrisort_logs.mot import MAX_FRAME, MAX_TRACK_ID, MotFormatError, MotRows, parse_mot_rows
 
 __all__ = ["GtSequence", "discover", "find_gt_sequences", "read_mot_file", "stage_sequence"]
 
@@ -125,10 +125,10 @@ def read_mot_file(path: Path, what: str) -> MotRows:
     return rows
 
 
-def _whole(values: NDArray[np.float64], least: int) -> NDArray[np.bool_]:
-    """Which values are finite whole numbers >= ``least``."""
+def _whole(values: NDArray[np.float64], least: int, most: int) -> NDArray[np.bool_]:
+    """Which values are finite whole numbers from ``least`` to ``most``."""
     ok: NDArray[np.bool_] = np.isfinite(values) & (np.floor(values) == values) & (values >= least)
-    return ok
+    return ok & (values <= most)
 
 
 _VALUE_COLUMNS = ("x", "y", "w", "h", "conf")
@@ -138,10 +138,11 @@ _VALUE_COLUMNS = ("x", "y", "w", "h", "conf")
 def _check_frames_and_ids(rows: MotRows, path: Path, what: str) -> None:
     """Raise for the first row with a bad frame, id, or box or conf value.
 
-    A frame must be a whole number >= 1, an id one >= 0, and x, y, w, h and conf finite numbers.
+    A frame must be a whole number from 1 to :data:`~agrisort_logs.mot.MAX_FRAME`, an id one from 0 to
+    :data:`~agrisort_logs.mot.MAX_TRACK_ID`, and x, y, w, h and conf finite numbers.
     """
-    frame_ok = _whole(rows.values[:, 0], 1)
-    id_ok = _whole(rows.values[:, 1], 0)
+    frame_ok = _whole(rows.values[:, 0], 1, MAX_FRAME)
+    id_ok = _whole(rows.values[:, 1], 0, MAX_TRACK_ID)
     finite = np.isfinite(rows.values[:, 2 : 2 + len(_VALUE_COLUMNS)])
     bad = np.flatnonzero(~(frame_ok & id_ok & finite.all(axis=1)))
     if bad.size == 0:
@@ -150,10 +151,13 @@ def _check_frames_and_ids(rows: MotRows, path: Path, what: str) -> None:
     fields = rows.fields(row)
     where = f"{what} file {path} line {rows.line_numbers[row]}"
     if not frame_ok[row]:
-        raise EvaluationError(f"{where} has frame {fields[0]}; frames must be whole numbers starting at 1")
+        raise EvaluationError(
+            f"{where} has frame {fields[0]}; frames must be whole numbers from 1 to {MAX_FRAME}"
+        )
     if not id_ok[row]:
         raise EvaluationError(
-            f"{where} has id {fields[1]}; ids must be whole numbers >= 0 (is this a detection file?)"
+            f"{where} has id {fields[1]}; ids must be whole numbers from 0 to {MAX_TRACK_ID} "
+            "(is this a detection file?)"
         )
     column = int(np.flatnonzero(~finite[row])[0])
     raise EvaluationError(

@@ -144,6 +144,11 @@ def test_bad_cvat_exports(tmp_path: Path) -> None:
         cvat_to_mot(_zip(tmp_path / "a.zip", {"annotations.xml": b"<x/>"}), tmp_path / "A")
     with pytest.raises(CvatExportError, match="line 2"):
         cvat_to_mot(_zip(tmp_path / "b.zip", {"gt/gt.txt": b"1,1,1,1,5,5,1,1,1\nx,1,1\n"}), tmp_path / "B")
+    for k, row in enumerate((b"1000000000000,1,1,1,5,5,1,1,1\n", b"1,100000000000000000000,1,1,5,5,1,1,1\n")):
+        with pytest.raises(CvatExportError, match="line 2"):  # a frame or a track id no scorer can hold
+            cvat_to_mot(
+                _zip(tmp_path / f"big{k}.zip", {"gt/gt.txt": b"1,1,1,1,5,5,1,1,1\n" + row}), tmp_path / "G"
+            )
     with pytest.raises(CvatExportError, match="without a track"):
         cvat_to_mot(_zip(tmp_path / "c.zip", {"gt/gt.txt": b"1,-1,1,1,5,5,1,1,1\n"}), tmp_path / "C")
     with pytest.raises(CvatExportError, match="no label 'grape'"):

@@ -19,18 +19,18 @@ MALFORMED = {
         f"{GOOD}\n1,1,x,20,50,80,1",
         "2 has a non-numeric value in its first 7 columns; fix the row",
     ),
-    "frame-zero": ("\n\n0,1,10,20,50,80,1", "3 has frame 0; frames must be whole numbers starting at 1"),
+    "frame-zero": ("\n\n0,1,10,20,50,80,1", "3 has frame 0; frames must be whole numbers from 1 to 10000000"),
     "fractional-frame": (
         "1.50 1 10 20 50 80 1",
-        "1 has frame 1.50; frames must be whole numbers starting at 1",
+        "1 has frame 1.50; frames must be whole numbers from 1 to 10000000",
     ),
     "negative-id": (
         f"{GOOD}\n1,-1,10,20,50,80,1",
-        "2 has id -1; ids must be whole numbers >= 0 (is this a detection file?)",
+        "2 has id -1; ids must be whole numbers from 0 to 2147483647 (is this a detection file?)",
     ),
     "bad-frame-before-short-line": (
         f"{GOOD}\n0,1,10,20,50,80,1\n1,1,1",
-        "2 has frame 0; frames must be whole numbers starting at 1",
+        "2 has frame 0; frames must be whole numbers from 1 to 10000000",
     ),
     "short-line-before-bad-id": (
         "1,1,1\n1,-1,10,20,50,80,1",
@@ -38,7 +38,15 @@ MALFORMED = {
     ),
     "bad-id-before-non-numeric": (
         "1,-3,10,20,50,80,1\n1,1,x,20,50,80,1",
-        "1 has id -3; ids must be whole numbers >= 0 (is this a detection file?)",
+        "1 has id -3; ids must be whole numbers from 0 to 2147483647 (is this a detection file?)",
+    ),
+    "frame-of-a-trillion": (
+        f"{GOOD}\n1000000000000,2,10,20,50,80,1",
+        "2 has frame 1000000000000; frames must be whole numbers from 1 to 10000000",
+    ),
+    "id-of-1e20": (
+        f"{GOOD}\n1,100000000000000000000,10,20,50,80,1",
+        "2 has id 100000000000000000000; ids must be whole numbers from 0 to 2147483647",
     ),
     "nan-x": (f"{GOOD}\n1,2,nan,20,50,80,1", "2 has x nan, not a finite number; fix the row"),
     "inf-h": (f"{GOOD}\n\n1,2,10,20,50,inf,1", "3 has h inf, not a finite number; fix the row"),
