@@ -50,6 +50,8 @@ def parse_time_ns(text: str) -> int:
     """
     s = text.strip()
     if re.fullmatch(r"[+-]?\d+", s):
+        if len(s.lstrip("+-").lstrip("0")) > 19:  # int64 nanoseconds have at most 19 digits
+            raise ValueError(f"time {text[:30]!r}... ({len(s)} digits) is out of range (1677 to 2262)")
         return _in_range(text, int(s))
     frac_ns = 0
     m = _FRACTION.search(s)

@@ -55,6 +55,12 @@ def test_parse_time_ns_rejects(text: str) -> None:
         parse_time_ns(text)
 
 
+def test_a_time_of_thousands_of_digits_is_out_of_range_not_a_python_limit() -> None:
+    with pytest.raises(ValueError, match=r"\(5000 digits\) is out of range") as info:
+        parse_time_ns("9" * 5000)
+    assert "set_int_max_str_digits" not in str(info.value) and len(str(info.value)) < 200
+
+
 def test_single_row_everywhere() -> None:
     tl = RowTimeline.single(" 12 ")
     stamps = np.array([np.iinfo(np.int64).min, -5, 0, T0, np.iinfo(np.int64).max], dtype=np.int64)
