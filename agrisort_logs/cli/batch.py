@@ -19,6 +19,7 @@ from agrisort_logs.cli.common import (
     tracking_flags,
 )
 from agrisort_logs.errors import UsageError
+from agrisort_logs.markdown import cell as md_cell
 
 __all__ = ["register", "run"]
 
@@ -117,10 +118,10 @@ def _table(entries: list[dict[str, Any]]) -> str:
     ]
     for e in entries:
         t = e["timings_s"]
-        error = (e["error"] or "").replace("|", "/")
+        error = md_cell(e["error"] or "")
         lines.append(
-            f"| {e['name']} | {e['status']} | {e['frames']} | {e['bunches']} | {t.get('task', 0):.1f} | "
-            f"{t.get('frames_per_s', 0):.1f} | {e['attempts']} | {error} |"
+            f"| {md_cell(e['name'])} | {e['status']} | {e['frames']} | {e['bunches']} | "
+            f"{t.get('task', 0):.1f} | {t.get('frames_per_s', 0):.1f} | {e['attempts']} | {error} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -22,6 +22,7 @@ from agrisort_logs.cli.common import (
     tracking_flags,
 )
 from agrisort_logs.errors import UsageError
+from agrisort_logs.markdown import cell as md_cell
 
 __all__ = ["register"]
 
@@ -155,8 +156,8 @@ def run(args: argparse.Namespace) -> int:
             header = False
         for cam in summary.cameras:
             print(
-                f"| {Path(summary.recording).name or Path(summary.recording).resolve().name} | "
-                f"{cam.image_topic} | {cam.frames_read} | "
+                f"| {md_cell(Path(summary.recording).name or Path(summary.recording).resolve().name)} | "
+                f"{md_cell(cam.image_topic)} | {cam.frames_read} | "
                 f"{cam.frames_decoded} | "
                 f"{cam.frames_skipped} | {cam.tracks} | {summary.bunches} | "
                 f"{summary.timings_s.get('frames_per_s', 0):.1f} | "

@@ -17,6 +17,7 @@ from agrisort_logs.cli.common import (
     show_progress,
     tracking_flags,
 )
+from agrisort_logs.markdown import cell as md_cell
 
 if TYPE_CHECKING:
     from agrisort_logs.pipeline.sequence import SequenceRun
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         r = rows[-1]
         fps = "inf" if r["tracker_fps"] is None else f"{r['tracker_fps']:.1f}"
         print(
-            f"| {r['name']} | {r['frames']} | {r['tracks']} | {fps} | {r['motion_failures']} | "
+            f"| {md_cell(r['name'])} | {r['frames']} | {r['tracks']} | {fps} | {r['motion_failures']} | "
             f"{r['skipped_frames']} | {r['tracks_before_stitching']} |",
             flush=True,
         )

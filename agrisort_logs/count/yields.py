@@ -24,6 +24,7 @@ from agrisort_logs.count.errors import BunchesTableError
 from agrisort_logs.errors import OutputError
 from agrisort_logs.files import atomic_path
 from agrisort_logs.finite import finite_json, finite_table
+from agrisort_logs.markdown import cell as md_cell
 
 if TYPE_CHECKING:
     from agrisort_logs.count.rowmap import RowMap
@@ -203,11 +204,6 @@ def yield_json(table: pa.Table) -> str:
     return json.dumps(finite_json(payload), indent=2, allow_nan=False)
 
 
-def _md(text: object) -> str:
-    """Text as one markdown table cell: on one line, its ``|`` escaped (a row id cannot forge a row)."""
-    return " ".join(str(text).split()).replace("\\", "\\\\").replace("|", "\\|")
-
-
 def _cell(value: float | None, digits: int) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
@@ -226,16 +222,16 @@ def yield_markdown(table: pa.Table) -> str:
     records = finite_table(table).to_pylist()
     for r in records:
         lines.append(
-            f"| {'(unassigned)' if r['unassigned'] else _md(r['row_id'])} | {r['bunches']} "
+            f"| {'(unassigned)' if r['unassigned'] else md_cell(r['row_id'])} | {r['bunches']} "
             f"| {_cell(r['bunches_per_m'], 2)} | {_cell(r['row_length_m'], 1)} "
             f"| {_cell(r['median_width_cm'], 1)} | {_cell(r['median_height_cm'], 1)} "
-            f"| {_cell(r['median_distance_m'], 2)} | {_md(', '.join(r['recordings']))} "
-            f"| {_md(', '.join(r['sides']))} |"
+            f"| {_cell(r['median_distance_m'], 2)} | {md_cell(', '.join(r['recordings']))} "
+            f"| {md_cell(', '.join(r['sides']))} |"
         )
     recordings = sorted({name for r in records for name in r["recordings"]})
     total = sum(r["bunches"] for r in records)
     lines.append(f"| total | {total} | | | | | | {len(recordings)} recording(s) | |")
-    several = [_md(r["row_id"] or "(unassigned)") for r in records if not r["sides_merged"]]
+    several = [md_cell(r["row_id"] or "(unassigned)") for r in records if not r["sides_merged"]]
     if several:
         lines.append("")
         lines.append(

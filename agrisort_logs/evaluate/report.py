@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, fields
 
+from agrisort_logs.markdown import cell as md_cell
+
 __all__ = ["EvalReport", "SequenceScores"]
 
 
@@ -90,7 +92,7 @@ class EvalReport:
         rows = [header, rule]
         for scores in [*self.sequences, self.combined]:
             rows.append(
-                f"| {scores.name} | {100 * scores.mota:.2f}% | {100 * scores.idf1:.2f}% "
+                f"| {md_cell(scores.name)} | {100 * scores.mota:.2f}% | {100 * scores.idf1:.2f}% "
                 f"| {100 * scores.hota:.2f}% | {scores.fp} | {scores.fn} | {scores.ids} "
                 f"| {scores.mt} | {scores.ml} | {scores.gt_ids} | {scores.track_ids} "
                 f"| {100 * scores.count_error:+.2f}% |"

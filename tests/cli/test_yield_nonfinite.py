@@ -62,3 +62,17 @@ def test_a_row_id_cannot_forge_a_markdown_row(tmp_path: Path, capsys: pytest.Cap
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", body[0])] if len(body) == 1 else []
     assert cells[2] == "2", body  # the bunches column is the row's own count
     assert body[0].startswith("| 7 \\| 999 \\|")
+
+
+def test_a_recording_name_cannot_forge_a_row_of_process_table(
+    demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from agrisort_logs.cli import main
+    from converters.recording import sequence_to_recording
+
+    rec = tmp_path / "a | 999 | b.mcap"
+    sequence_to_recording(demo_seq, rec, max_frames=6)
+    assert main(["process", str(rec), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    body = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| a")]
+    cells = [c.strip() for c in re.split(r"(?<!\\)\|", body[0])] if len(body) == 1 else []
+    assert cells[1] == "a \\| 999 \\| b.mcap" and len(cells) == 11, body
