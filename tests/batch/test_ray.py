@@ -213,3 +213,21 @@ def test_an_address_where_no_cluster_listens_fails_at_once(recs: Path, tmp_path:
         lines
     )
     assert not (out / "c").exists()
+
+
+def test_an_address_that_answers_but_is_no_ray_head_gives_up(recs: Path, tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as listener:  # a mistyped port where something else listens
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(8)
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        out = tmp_path / "out"
+        cmd = [*cli_command(tmp_path), "batch", str(recording_of(recs, "c")), "--out", str(out)]
+        result = run_subprocess(
+            [*cmd, "--engine", "ray", "--address", address], env=environment(HOME=str(tmp_path))
+        )  # within run_subprocess's 120 s: Ray alone would retry for about ten minutes
+    assert result.returncode == 2, result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"agrisort-logs: error: --address {address}: cannot join the Ray cluster"), last
+    assert not (out / "c").exists()

@@ -147,6 +147,23 @@ def _no_sigterm_for_children() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
+@contextlib.contextmanager
+def _one_gcs_try() -> Iterator[None]:
+    """Joining a cluster tries its GCS once (about 40 s), not 20 times.
+
+    A port that answers but is no Ray head (a mistyped port) then fails instead of retrying for many
+    minutes. An operator's own ``RAY_gcs_server_port_wait_time_s`` stays.
+    """
+    key = "RAY_gcs_server_port_wait_time_s"
+    before = os.environ.get(key)
+    os.environ.setdefault(key, "1")
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(key, None)
+
+
 def _interruptible(call: Any, *args: Any, **kwargs: Any) -> Any:
     """A call into Ray whose interruption (Ctrl-C, the command line's SIGTERM) comes out as it is.
 
@@ -253,7 +270,7 @@ class RayExecutor(Executor):
                 loopback = _is_loopback(settings.address)
                 _check_reachable(settings.address)
                 try:
-                    with _single_machine() if loopback else contextlib.nullcontext():
+                    with _single_machine() if loopback else contextlib.nullcontext(), _one_gcs_try():
                         _ray_init(ray, address=settings.address, logging_level=logging.WARNING)
                 except (RuntimeError, ConnectionError, OSError, ValueError) as err:
                     raise EngineError(
