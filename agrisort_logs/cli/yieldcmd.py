@@ -118,6 +118,11 @@ def run(args: argparse.Namespace) -> int:
         inputs = {f.resolve().parent for f in files} | {out.resolve() for out in args.outputs}
         if args.write.resolve() in inputs:
             raise UsageError(f"--write {args.write}: is an input folder; choose another folder")
+        if any((args.write / marker).is_file() for marker in ("summary.json", "tracks.parquet")):
+            raise UsageError(
+                f"--write {args.write}: is a processed recording's folder (its tables would be replaced); "
+                "choose another folder"
+            )
     tables = [read_bunches(f) for f in files]
     _check_distinct(files, tables)
     row_map = None

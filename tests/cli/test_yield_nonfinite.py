@@ -76,3 +76,15 @@ def test_a_recording_name_cannot_forge_a_row_of_process_table(
     body = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| a")]
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", body[0])] if len(body) == 1 else []
     assert cells[1] == "a \\| 999 \\| b.mcap" and len(cells) == 11, body
+
+
+def test_write_into_another_processed_folder_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a = processed(tmp_path / "out", "walk-a", {"1": 2})
+    other = processed(tmp_path / "elsewhere", "walk-b", {"2": 3})  # not an input
+    before = (other / "bunches.parquet").read_bytes()
+    assert run_yield([str(a), "--write", str(other)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a processed recording's folder" in err[0], err
+    assert (other / "bunches.parquet").read_bytes() == before and not (other / "yield.parquet").exists()
