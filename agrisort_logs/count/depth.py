@@ -283,8 +283,8 @@ class Intrinsics:
                 f"camera info has focal lengths fx={m[0]:g}, fy={m[4]:g}: the camera is not calibrated; "
                 "record a calibrated camera info topic, or name one with --camera-info-topic"
             )
-        if width <= 0 or height <= 0:
-            raise CameraInfoError(f"camera info has no image size ({width}x{height})")
+        if width <= 0 or height <= 0 or width // bx < 1 or height // by < 1:
+            raise CameraInfoError(f"camera info has no image size ({width}x{height}, binning {bx}x{by})")
         if rw > 0 and rh > 0:
             width, height = rw, rh
         return cls(
