@@ -218,6 +218,10 @@ def stage_sequence(seq: GtSequence, result_file: Path | None, gt_dir: Path, trac
     real_ini = seq.folder / "seqinfo.ini"
     if real_ini.is_file():
         seq_length = _seq_length_from_ini(real_ini)
+        if not 1 <= seq_length <= MAX_FRAME:
+            raise EvaluationError(
+                f"{real_ini} says seqLength={seq_length}; give the number of frames (1 to {MAX_FRAME})"
+            )
         if seq_length < max_frame:
             raise EvaluationError(
                 f"{real_ini} says seqLength={seq_length} but gt/results reach frame {max_frame}; "

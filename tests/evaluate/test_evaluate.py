@@ -335,6 +335,10 @@ def test_real_seqinfo_is_used(layout: tuple[Path, Path]) -> None:
     with pytest.raises(EvaluationError, match="seqLength"):
         evaluate(gt_root, results)
 
+    ini.write_text("[Sequence]\nname=seqA\nseqLength=4000000000\n", encoding="utf-8")  # not allocated
+    with pytest.raises(EvaluationError, match=r"seqLength=4000000000; give the number of frames"):
+        evaluate(gt_root, results)
+
 
 def test_trackeval_errors_are_reraised_as_evaluation_error(layout: tuple[Path, Path]) -> None:
     gt_root, results = layout
