@@ -156,6 +156,8 @@ def _other_recording(folder: Path, path: Path, sidecar: dict[str, Any] | None, f
     Its sidecar (or, without one, its summary) names the recording; one at another path whose input
     fingerprint is this one's is the same recording moved.
     """
+    if not folder.is_dir():  # nothing there to keep (a sidecar left by a folder removed since)
+        return ""
     if sidecar is None:
         named, moved = _summary_recording(folder), False
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import shutil
 from pathlib import Path
 
@@ -34,6 +35,7 @@ def test_a_later_batch_keeps_the_outputs_of_another_recording_of_the_same_name(
     assert _batch(str(tmp_path / "A"), "--out", str(out)) == 0
     before = (out / "rec" / "summary.json").stat().st_mtime_ns
     a_tracks = table(out / "rec" / "tracks.parquet")
+    a_sidecar = json.loads((out / ".batch" / "rec.json").read_text())
     capsys.readouterr()
     assert _batch(str(tmp_path / "B"), "--out", str(out)) == 1
     err = capsys.readouterr().err
@@ -43,6 +45,13 @@ def test_a_later_batch_keeps_the_outputs_of_another_recording_of_the_same_name(
     entry = batch_json(out)["recordings"][0]
     assert entry["status"] == "failed" and entry["error_type"] == "OutputConflict"
     assert table(out / "bunches.parquet").num_rows == 0  # nothing of A merged under B's batch
+    # once that folder is removed, B's recording may take the name (A's sidecar alone keeps nothing)
+    shutil.copytree(out / "rec", tmp_path / "kept")
+    shutil.rmtree(out / "rec")
+    assert _batch(str(tmp_path / "B"), "--out", str(out)) == 0
+    shutil.rmtree(out / "rec")
+    shutil.copytree(tmp_path / "kept", out / "rec")
+    (out / ".batch" / "rec.json").write_text(json.dumps(a_sidecar))
     # the same recording moved is still the same recording: skipped, not refused
     shutil.move(tmp_path / "A", tmp_path / "A2")
     assert _batch(str(tmp_path / "A2"), "--out", str(out)) == 0
