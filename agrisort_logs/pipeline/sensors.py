@@ -253,7 +253,8 @@ class Sensors:
             d = box_depth_m(depth, box, image_size=image_size)
             if d is not None:
                 w, h = box_size_cm(box, d, intr)
-                out[i] = (d, w, h)
+                with np.errstate(over="ignore"):  # beyond float32: inf, written as null (finite.py)
+                    out[i] = (d, w, h)
                 self.boxes_measured += 1
         return out
 
