@@ -19,6 +19,7 @@ from agrisort_logs.errors import AgrisortLogsError
 from agrisort_logs.mot import FrameDetections, read_detections
 from agrisort_logs.recording.opening import natural_key
 from converters.errors import ConversionError, VideoError
+from converters.formats import MAX_FPS, MIN_FPS
 from converters.frames import DEFAULT_START_NS, RecordingInfo, write_source_frames
 from converters.images import IMAGE_SUFFIXES
 from converters.messages import SourceFrame
@@ -202,7 +203,7 @@ def video_to_recording(
         if not cap.isOpened():
             raise VideoError(f"{video}: OpenCV cannot open this video; convert it to mp4 (H.264) and retry")
         nominal = float(cap.get(cv2.CAP_PROP_FPS))
-        fps = nominal if np.isfinite(nominal) and nominal > 0 else 30.0
+        fps = nominal if MIN_FPS <= nominal <= MAX_FPS else 30.0  # no real rate: 30 fps
         return write_source_frames(
             _video_frames(cap, video, fps, dets, max_frames),
             out,

@@ -10,7 +10,7 @@ from agrisort_logs.write import BagWriter, McapWriter, RecordingWriter, Rosbag2W
 from converters.errors import ConversionError
 from converters.messages import IMAGE_KINDS
 
-__all__ = ["FORMATS", "check_options", "check_out", "open_writer"]
+__all__ = ["FORMATS", "MAX_FPS", "MIN_FPS", "check_fps", "check_options", "check_out", "open_writer"]
 
 FORMATS = ("mcap", "ros2-mcap", "ros2-db3", "ros1")
 """Output formats: a bare ROS 2 MCAP file, ROS 2 bag folders (mcap or sqlite3 storage), a ROS 1 bag."""
@@ -42,6 +42,20 @@ def open_writer(
     )
 
 
+MIN_FPS, MAX_FPS = 0.01, 10_000.0
+"""The frame rates a recording or video is written at (a frame every 100 s to 10,000 a second)."""
+
+
+def check_fps(fps: float) -> None:
+    """Refuse a frame rate outside :data:`MIN_FPS` to :data:`MAX_FPS` (NaN, 0, 1e-300, infinity).
+
+    Raises:
+        ConversionError: It is outside.
+    """
+    if not MIN_FPS <= fps <= MAX_FPS:
+        raise ConversionError(f"the frame rate must be between {MIN_FPS:g} and {MAX_FPS:g}, got {fps:g}")
+
+
 def check_options(
     fmt: str,
     image: str,
@@ -59,8 +73,7 @@ def check_options(
         raise ConversionError(f"unknown recording format {fmt!r}; choose one of {', '.join(FORMATS)}")
     if image not in IMAGE_KINDS:
         raise ConversionError(f"unknown image kind {image!r}; choose one of {', '.join(IMAGE_KINDS)}")
-    if not fps > 0:
-        raise ConversionError(f"the frame rate must be positive, got {fps}")
+    check_fps(fps)
     if detections_latency_ns < 0:
         raise ConversionError(f"detections_latency_ns must be >= 0, got {detections_latency_ns}")
     if chunk_size is not None and (fmt not in ("mcap", "ros1") or chunk_size <= 0):

@@ -42,6 +42,7 @@ from converters.annotated import annotated_recording, pick_camera
 from converters.draw import draw_annotations
 from converters.errors import ConversionError, TracksSourceError, VideoError
 from converters.footage import VIDEO_SUFFIXES
+from converters.formats import check_fps
 
 __all__ = ["RenderInfo", "render_tracks"]
 
@@ -220,8 +221,8 @@ def render_tracks(
         raise ConversionError("a PNG needs both the frame index and the PNG path")
     if out is not None and out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConversionError(f"{out}: give the video a .mp4 name (or .mov, .mkv, .avi)")
-    if fps is not None and not fps > 0:
-        raise ConversionError(f"the frame rate must be positive, got {fps}")
+    if fps is not None:
+        check_fps(fps)
     if width is not None and width < 16:
         raise ConversionError(f"the width must be at least 16 pixels, got {width}")
     path = Path(src) if tracks is not None else annotated_recording(Path(src))

@@ -87,6 +87,8 @@ def _options(args: argparse.Namespace) -> Any:
         raise UsageError("--frame and --png go together: --frame N --png PATH")
     if args.frame is not None and args.frame < 0:
         raise UsageError(f"--frame must be >= 0, got {args.frame}")
+    if args.fps is not None and not 0.01 <= args.fps <= 10_000:
+        raise UsageError(f"--fps must be between 0.01 and 10000, got {args.fps:g}")
     if args.max_frames is not None and args.max_frames < 1:
         raise UsageError(f"--max-frames must be >= 1, got {args.max_frames}")
     compression = args.compression

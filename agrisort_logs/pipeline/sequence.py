@@ -124,9 +124,11 @@ def check_declared_frames(info: SequenceInfo, upto: int | None = None) -> None:
     corrupt images are tracked without them, but a seqLength of billions never lists billions of paths.
 
     Raises:
-        SequenceError: seqLength is below 1 or beyond what the images hold.
+        SequenceError: seqLength is below 1 or beyond what the images hold, or frameRate is no rate.
     """
     ini, folder = info.path / "seqinfo.ini", info.path / info.im_dir
+    if not 0.01 <= info.frame_rate <= 10_000:
+        raise SequenceError(f"{ini}: frameRate={info.frame_rate:g}; give frames per second (0.01 to 10000)")
     if info.length < 1:
         raise SequenceError(f"{ini}: seqLength={info.length}; it must be 1 or more")
     frames = info.length if upto is None else max(0, min(upto, info.length))

@@ -81,6 +81,9 @@ def test_footage_and_tracks_kinds(demo_seq: Path, tmp_path: Path, capsys: pytest
         (["{rec}", "{rec}"], "is the input recording"),
         (["{rec}", "{tmp}/x.mp4"], "no <image topic>/agrisort/annotations topic"),
         (["{rec}"], "give OUT"),
+        (["{rec}", "{tmp}/x.mcap", "--fps", "1e-300"], "--fps must be between 0.01 and 10000, got 1e-300"),
+        (["{rec}", "{tmp}/x.mcap", "--fps", "0"], "--fps must be between 0.01 and 10000, got 0"),
+        (["{rec}", "{tmp}/x.mcap", "--fps", "inf"], "--fps must be between 0.01 and 10000, got inf"),
     ],
 )
 def test_errors_are_one_line_with_exit_code_2(
@@ -98,3 +101,18 @@ def test_help_lists_every_kind(capsys: pytest.CaptureFixture[str]) -> None:
     text = capsys.readouterr().out
     for kind in ("recording", "video", "folder of images", "MOT sequence", "tracks.parquet", "CVAT", ".mp4"):
         assert kind in text
+
+
+def test_a_sequence_whose_frame_rate_is_1e_300_is_refused(
+    demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import re
+    import shutil
+
+    seq = tmp_path / "Tiny"
+    shutil.copytree(demo_seq, seq)
+    ini = seq / "seqinfo.ini"
+    ini.write_text(re.sub(r"frameRate=[^\n]*", "frameRate=1e-300", ini.read_text()))
+    assert cli.main(["convert", str(seq), str(tmp_path / "x.mcap")]) == 2
+    assert "seqinfo.ini: frameRate=1e-300; give frames per second" in _error(capsys)
+    assert not (tmp_path / "x.mcap").exists()
