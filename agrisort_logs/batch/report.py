@@ -22,6 +22,7 @@ from agrisort_logs import __version__
 from agrisort_logs.batch.executor import Finished
 from agrisort_logs.batch.task import TaskResult
 from agrisort_logs.files import write_atomic
+from agrisort_logs.finite import finite_json
 
 __all__ = ["BATCH_FILE", "BUNCHES_FILE", "YIELD_FILE", "BatchReport", "merge_tables"]
 
@@ -112,6 +113,10 @@ class BatchReport:
         _result_fields(entry, earlier)
         entry.update(status="skipped", skip_reason=reason)
 
+    def refused(self, name: str, error: str) -> None:
+        """A recording this run did not process or merge, and why."""
+        self.entries[name].update(status="failed", error=error, error_type="OutputConflict")
+
     def finished(self, done: Finished) -> None:
         """A recording this run processed (or failed to)."""
         entry = self.entries[done.spec.name]
@@ -160,7 +165,7 @@ class BatchReport:
 
     def to_json(self) -> str:
         """The report as indented JSON."""
-        return json.dumps(self.as_dict(), indent=2, default=str)
+        return json.dumps(finite_json(self.as_dict()), indent=2, default=str, allow_nan=False)
 
     def write(self) -> None:
         """Write ``OUT/batch.json`` whole or not at all.

@@ -150,6 +150,8 @@ class Camera:
                 "seconds": round(st.seconds + (self.alignment.seconds if self.alignment else 0.0), 4),
             }
         s.frames_without_detections = self.source.frames_without_detections
+        for reason, n in self.source.dropped.items():
+            s.detections_dropped[reason] = s.detections_dropped.get(reason, 0) + n
         s.pairing = self.source.pairing()
         for warning in self.source.finish(s.frames_read):
             log.warning("%s: %s: %s", path, self.info.topic, warning)

@@ -165,6 +165,8 @@ class Sensors:
         self.depth_frames = 0
         self.depth_frames_bad = 0
         self.boxes_measured = 0
+        self.skipped: dict[str, int] = {}
+        """Messages of each stream (row, gnss, depth, info) that could not be used."""
 
     def _depth_topic(self) -> str | None:
         asked = self.options.depth_topic
@@ -202,12 +204,37 @@ class Sensors:
                 img = image_message(info.msgtype, obj, encoding=info.encoding)
                 self.depth.add(img.stamp_ns or msg.log_time, decode_depth(img))
                 self.depth_frames += 1
-        except (MessageError, FrameError, EncodingError, CameraInfoError, AttributeError) as err:
+        except (
+            MessageError,
+            FrameError,
+            EncodingError,
+            CameraInfoError,
+            AttributeError,
+            TypeError,
+            ValueError,
+        ) as err:
             if role == "depth":
                 self.depth_frames_bad += 1
-            if role == "info" or (role == "depth" and isinstance(err, EncodingError)):
+            if role == "depth" and isinstance(err, EncodingError):
                 raise type(err)(f"{self.rec.path}: {info.topic}: {err}") from err
-            log.warning("%s: a %s message on %s skipped: %s", self.rec.path, role, info.topic, err)
+            self.skipped[role] = self.skipped.get(role, 0) + 1
+            if self.skipped[role] > 1:  # one warning per stream; summary.json counts them all
+                return
+            if role == "info":  # no sizes until a usable one comes; the rest of the recording is kept
+                log.warning(
+                    "%s: %s: %s; bunch sizes stay empty until a usable one comes",
+                    self.rec.path,
+                    info.topic,
+                    err,
+                )
+                return
+            log.warning(
+                "%s: a %s message on %s skipped: %s (any more are counted in summary.json, sensors.skipped)",
+                self.rec.path,
+                role,
+                info.topic,
+                err,
+            )
 
     def sizes(
         self, stamp_ns: int, boxes: NDArray[np.float64], image_size: tuple[int, int]
@@ -226,7 +253,8 @@ class Sensors:
             d = box_depth_m(depth, box, image_size=image_size)
             if d is not None:
                 w, h = box_size_cm(box, d, intr)
-                out[i] = (d, w, h)
+                with np.errstate(over="ignore"):  # beyond float32: inf, written as null (finite.py)
+                    out[i] = (d, w, h)
                 self.boxes_measured += 1
         return out
 
@@ -240,7 +268,44 @@ class Sensors:
         if o.row_from_metadata:
             meta = dict(self.rec.metadata())
             return RowTimeline.single(row_from_metadata(meta, o.row_from_metadata, self.rec.path))
-        return RowTimeline.single(o.row_id or self.name)
+        if o.row_id:
+            return RowTimeline.single(o.row_id)
+        if o.gnss_topic and o.row_map:  # the rows are the map's: a bunch without a position has none
+            return RowTimeline([], [])
+        return RowTimeline.single(self.name)
+
+    def why_unassigned(self) -> str:
+        """Why no bunch got a row, as far as the row sources tell ("" when they do not say)."""
+        o = self.options
+        if o.gnss_topic and o.row_map:
+            fixes, usable = len(self._fixes[0]), self.gnss_usable()
+            if not fixes:
+                return f"no NavSatFix message on {o.gnss_topic}"
+            if not usable:
+                return (
+                    f"none of the {fixes} fixes on {o.gnss_topic} is usable (no fix, or a position that is "
+                    "not finite)"
+                )
+            return (
+                f"no position of the {usable} usable fixes on {o.gnss_topic} is within "
+                f"{o.gnss_tolerance_m:g} m of a row line of {o.row_map} (check that the map is of this "
+                "vineyard and its coordinates are [longitude, latitude], as GeoJSON has them)"
+            )
+        if o.row_topic:
+            if not self._rows[0]:
+                return f"no message on {o.row_topic}"
+            return f"every row value on {o.row_topic} is empty or came after the bunches were seen"
+        if o.rows_csv:
+            return (
+                f"no time range of {o.rows_csv} for {self.name} covers the bunches' stamps (check its "
+                "recording names, dates and times)"
+            )
+        return ""
+
+    def gnss_usable(self) -> int:
+        """The GNSS fixes that are kept (a fix, a finite position in range)."""
+        track = self.gnss()
+        return 0 if track is None else len(track.stamps_ns)
 
     def gnss(self) -> GnssTrack | None:
         """The robot's fixes (None without a GNSS topic)."""
@@ -257,9 +322,11 @@ class Sensors:
             "row_messages": len(self._rows[0]),
             "gnss_topic": self.options.gnss_topic,
             "gnss_fixes": len(self._fixes[0]),
+            "gnss_fixes_usable": self.gnss_usable() if self.options.gnss_topic else 0,
             "row_map": str(self.options.row_map) if self.options.row_map else None,
             "depth_topic": self.depth_topic,
             "camera_info_topic": self.camera_info_topic,
+            "skipped": dict(sorted(self.skipped.items())),
             "depth_frames": self.depth_frames,
             "depth_frames_skipped": self.depth_frames_bad,
             "boxes_with_depth": self.boxes_measured,
