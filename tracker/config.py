@@ -106,7 +106,7 @@ class TrackerConfig:
     reregister_support: int = 2
     loop_closure: bool = False
     loop_min_inliers: int = 40
-    loop_check_s: float = 0.5
+    loop_check_s: float = 1.0
     loop_min_overlap: float = 0.6
     loop_min_age_s: float = 2.0
     keyframe_spacing: float = 0.33

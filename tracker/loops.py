@@ -153,7 +153,7 @@ class LoopCloser:
         self,
         spacing: float = 0.33,
         min_age_s: float = 2.0,
-        check_s: float = 0.5,
+        check_s: float = 1.0,
         min_inliers: int = 40,
         min_overlap: float = 0.6,
         max_correction: float = 0.35,
