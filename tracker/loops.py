@@ -80,6 +80,7 @@ class LoopStats:
         accepted: Registrations accepted as closures.
         rejected: Registrations the image did not confirm.
         seconds: Time spent on features, registration and keyframes.
+        reasons: The rejected registrations, counted by why the image did not confirm them.
     """
 
     keyframes: int = 0
