@@ -107,6 +107,7 @@ def ours(
     stitch_out: dict[str, tuple[int, float]] | None = None,
     true_motion: bool = False,
     loops_out: dict[str, WalkLoops] | None = None,
+    **options: object,
 ) -> Runner:
     """Run an AgriSORT preset; ``motions_out`` and ``stitch_out`` collect, per sequence, every frame's
     camera motion and (tracks before stitching, the stitching's seconds, the global alignment included),
@@ -116,7 +117,7 @@ def ours(
     def run(
         info: SequenceInfo, frames: list[np.ndarray], dets: dict[int, FrameDetections]
     ) -> tuple[list, float]:
-        config = replace(TrackerConfig.preset(preset, cmc=cmc), fps=info.frame_rate)
+        config = replace(TrackerConfig.preset(preset, cmc=cmc, **options), fps=info.frame_rate)
         tracker = AgriSORT(config)
         rows: list = []
         motions = []
@@ -237,6 +238,7 @@ def main() -> None:
     walks: dict[str, WalkLoops] = {}
     runners: dict[str, Runner] = {
         "AgriSORT default": ours("default", motions_out=motions, stitch_out=stitching, loops_out=walks),
+        "AgriSORT default, no loop closing": ours("default", loop_closure=False),
         "AgriSORT paper": ours("paper"),
         "AgriSORT default, true motion (oracle)": ours("default", true_motion=True),
     }
