@@ -103,7 +103,7 @@ class _Keyframe:
 
 def _apply(m: FloatArray, pts: FloatArray) -> FloatArray:
     p = pts @ m[:2, :2].T + m[:2, 2]
-    if np.allclose(m[2], (0.0, 0.0, 1.0)):
+    if m[2, 0] == 0.0 and m[2, 1] == 0.0 and m[2, 2] == 1.0:  # affine
         return p
     w = pts @ m[2, :2] + m[2, 2]
     return p / np.where(np.abs(w) < 1e-12, 1e-12, w)[:, None]
@@ -190,6 +190,7 @@ class LoopCloser:
         self._frame = -1
         self._time = 0.0
         self._last_check = -np.inf
+        self._next_search = 0.0  # no candidate search before this time (one found none)
         self._last_snap = 0.0
         self._checked = -1  # the frame last registered
         self._size: tuple[int, int] = (0, 0)
@@ -265,7 +266,12 @@ class LoopCloser:
             return False
         if self._wants_keyframe():
             return True
-        return (force or self._time - self._last_check >= self.check_s) and self._candidate() is not None
+        if not force and (self._time - self._last_check < self.check_s or self._time < self._next_search):
+            return False
+        if self._candidate() is not None:
+            return True
+        self._next_search = self._time + 0.2 * self.check_s  # none in view: look again a little later
+        return False
 
     def check(
         self, prepare: Callable[[], tuple[Image, float] | None], force: bool = False
