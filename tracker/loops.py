@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from tracker.closures import Closure, Correction, LoopStats, corrected_centres
+from tracker.closures import apply_transform as _apply
 from tracker.errors import ConfigError
 
 __all__ = ["Closure", "Correction", "LoopCloser", "LoopStats", "corrected_centres"]
@@ -35,62 +37,6 @@ _U, _V = np.meshgrid(np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 5))
 _UNIT_GRID = np.stack([_U.ravel(), _V.ravel()], axis=1)
 
 
-@dataclass(frozen=True)
-class Closure:
-    """One loop closure, verified by the image.
-
-    Attributes:
-        keyframe: 0-based tracker frame index of the keyframe.
-        frame: 0-based tracker frame index of the frame registered against it.
-        matrix: 3x3 affine transform from the keyframe's pixels to the frame's.
-        inliers: RANSAC inliers of the fit.
-        correction_px: Mean distance, over the frame, between where the chained motion and the closure
-            put the keyframe's view: the drift the closure corrects.
-    """
-
-    keyframe: int
-    frame: int
-    matrix: FloatArray
-    inliers: int
-    correction_px: float
-
-
-@dataclass(frozen=True)
-class Correction:
-    """What an accepted closure changes in the current frame.
-
-    Attributes:
-        matrix: 3x3 transform from where the chained motion predicts a remembered point in this frame to
-            where the closure puts it.
-        span_s: Seconds of walk the error built up over: a track last matched that long ago (or longer)
-            takes the whole correction, a track matched just now none of it.
-    """
-
-    matrix: FloatArray
-    span_s: float
-
-
-@dataclass
-class LoopStats:
-    """Counters of one walk's loop closing (they live on the instance).
-
-    Attributes:
-        keyframes: Keyframes kept.
-        proposed: Frames registered against an old keyframe (its predicted view overlapped).
-        accepted: Registrations accepted as closures.
-        rejected: Registrations the image did not confirm.
-        seconds: Time spent on features, registration and keyframes.
-        reasons: The rejected registrations, counted by why the image did not confirm them.
-    """
-
-    keyframes: int = 0
-    proposed: int = 0
-    accepted: int = 0
-    rejected: int = 0
-    seconds: float = 0.0
-    reasons: dict[str, int] = field(default_factory=dict)
-
-
 @dataclass
 class _Keyframe:
     frame: int
@@ -99,14 +45,6 @@ class _Keyframe:
     centre: FloatArray  # (2,) its image centre in the row frame
     points: NDArray[np.float32]  # (N, 2) feature positions, full-resolution pixels
     descriptors: NDArray[np.uint8]  # (N, 32) ORB descriptors
-
-
-def _apply(m: FloatArray, pts: FloatArray) -> FloatArray:
-    p = pts @ m[:2, :2].T + m[:2, 2]
-    if m[2, 0] == 0.0 and m[2, 1] == 0.0 and m[2, 2] == 1.0:  # affine
-        return p
-    w = pts @ m[2, :2] + m[2, 2]
-    return p / np.where(np.abs(w) < 1e-12, 1e-12, w)[:, None]
 
 
 def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
@@ -393,24 +331,3 @@ def _affine_refit(src: NDArray[np.float32], dst: NDArray[np.float32], fallback: 
     out = np.eye(3)
     out[:2, :] = sol.T
     return out if np.all(np.isfinite(out)) else fallback
-
-
-def corrected_centres(centres: FloatArray, since_s: FloatArray, correction: Correction) -> FloatArray:
-    """Track centres moved by a closure's correction, each as far as its own drift built up.
-
-    A track last matched ``correction.span_s`` ago or earlier was carried by the whole drifted chain and
-    takes the whole correction; one matched just now takes none; in between, the share of the span (the
-    chain's error grows with the frames it was carried over, as a pose graph would spread it).
-
-    Args:
-        centres: (N, 2) track centres in the current frame's pixels, as the chained motion put them.
-        since_s: (N,) seconds since each track's last match.
-        correction: The accepted closure's correction.
-
-    Returns:
-        The (N, 2) corrected centres.
-    """
-    c = np.asarray(centres, np.float64).reshape(-1, 2)
-    share = np.clip(np.asarray(since_s, np.float64) / correction.span_s, 0.0, 1.0)
-    out: FloatArray = c + share[:, None] * (_apply(correction.matrix, c) - c)
-    return out

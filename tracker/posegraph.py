@@ -25,7 +25,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.sparse.linalg import spsolve
 
-from tracker.loops import Closure
+from tracker.closures import Closure
 
 __all__ = ["Alignment", "align_poses"]
 
@@ -82,7 +82,7 @@ def align_poses(
 
     Args:
         poses: Every frame's chained 3x3 transform, its pixels -> the row frame (frame 0: the identity).
-        closures: The walk's verified closures (:class:`tracker.loops.Closure`).
+        closures: The walk's verified closures (:class:`tracker.closures.Closure`).
         image_sizes: Every frame's (width, height) (inf where unknown: a 1280x720 frame is assumed).
         closure_weight: Weight of a closure's residual against one frame-to-frame motion's.
         max_residual_px: A closure whose residual after the solve is above this (and above three times

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tracker.errors import InputError
-from tracker.loops import Closure
+from tracker.closures import Closure
 from tracker.lsap import linear_sum_assignment
 from tracker.posegraph import Alignment, align_poses
 
