@@ -11,6 +11,7 @@ __all__ = [
     "EvaluationError",
     "FrameError",
     "MessageError",
+    "OutputConflictError",
     "OutputError",
     "RecordingError",
     "SequenceError",
@@ -41,6 +42,10 @@ class DetectionFileError(AgrisortLogsError):
 
 class OutputError(AgrisortLogsError):
     """An output file cannot be written."""
+
+
+class OutputConflictError(OutputError):
+    """An output folder holds the outputs of another recording, which are kept."""
 
 
 class RecordingError(AgrisortLogsError):

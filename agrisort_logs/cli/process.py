@@ -21,7 +21,7 @@ from agrisort_logs.cli.common import (
     show_progress,
     tracking_flags,
 )
-from agrisort_logs.errors import UsageError
+from agrisort_logs.errors import OutputConflictError, UsageError
 from agrisort_logs.markdown import cell as md_cell
 
 __all__ = ["register"]
@@ -79,6 +79,13 @@ def register(sub: Any) -> None:
         help="largest difference between an image's header stamp and its detections' (default: 1 ms)",
     )
     r.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace OUT/<name>/ where it holds the outputs of another recording of the same name "
+        "(without it such a recording fails and those outputs are kept; a re-run of the same recording "
+        "always replaces its own)",
+    )
+    r.add_argument(
         "--json",
         action="store_true",
         help="print each recording's summary.json instead of the table: one JSON object per line "
@@ -111,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         UsageError: A flag is wrong or a recording is missing (before any is processed).
     """
-    from agrisort_logs.pipeline.naming import output_names
+    from agrisort_logs.pipeline.naming import output_names, outputs_of_another
     from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 
     if args.pair_tolerance_ms is not None and not 0 <= args.pair_tolerance_ms <= 1000:
@@ -145,6 +152,12 @@ def run(args: argparse.Namespace) -> int:
         if reason:
             log.warning("%s: %s", rec, reason)
         try:
+            other = "" if args.replace else outputs_of_another(args.out / name, rec)
+            if other:
+                raise OutputConflictError(
+                    f"{rec}: {args.out / name} holds the outputs of another recording, {other}; they were "
+                    "kept: give another --out, or --replace to replace them"
+                )
             summary = process_recording(rec, args.out, opts, name=name, name_reason=reason)
         except USER_ERRORS as err:
             print_error(err if str(rec) in str(err) else f"{rec}: {err}")

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
 from agrisort_logs.recording import recording_stem
 
-__all__ = ["output_names"]
+__all__ = ["output_names", "outputs_of_another"]
 
 
 def _kind(path: Path) -> str:
@@ -57,3 +58,30 @@ def output_names(paths: Sequence[str | Path]) -> list[tuple[str, str]]:
             (name, f"shares the name {stems[i]} with {', '.join(others)}; its outputs are named {name}")
         )
     return out
+
+
+def outputs_of_another(folder: Path, recording: str | Path) -> str:
+    """The recording whose outputs ``folder`` holds, where that is not ``recording`` ("" otherwise).
+
+    The folder's summary.json names the recording it was made from; a folder without one (or none at all)
+    holds nobody's outputs.
+
+    Args:
+        folder: A recording's output folder, ``OUT/<name>``.
+        recording: The recording about to be processed into it.
+
+    Returns:
+        The other recording's path as its summary gives it, or "".
+    """
+    try:
+        summary = json.loads((Path(folder) / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return ""
+    named = summary.get("recording") if isinstance(summary, dict) else None
+    if not isinstance(named, str) or not named:
+        return ""
+    try:
+        same = Path(named).resolve() == Path(recording).resolve()
+    except (OSError, RuntimeError, ValueError):
+        same = named == str(recording)
+    return "" if same else named

@@ -110,3 +110,33 @@ def test_a_folder_replaced_while_the_batch_runs_is_not_merged(recs: Path, tmp_pa
     c = report.entries["c"]
     assert c["status"] == "failed" and "changed while the batch ran" in c["error"], c
     assert set(table(out / "bunches.parquet").column("recording").to_pylist()) <= {"d"}
+
+
+def _process(*argv: str) -> int:
+    with contextlib.redirect_stdout(io.StringIO()):
+        return int(run_cli(["process", *argv, "--no-progress"]))
+
+
+def test_process_keeps_the_outputs_of_another_recording_of_the_same_name(
+    recs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "A").mkdir()
+    (tmp_path / "B").mkdir()
+    shutil.copy(recording_of(recs, "a"), tmp_path / "A" / "rec.mcap")
+    shutil.copy(recording_of(recs, "b"), tmp_path / "B" / "rec.mcap")
+    out = tmp_path / "S"
+    assert _process(str(tmp_path / "A" / "rec.mcap"), "--out", str(out)) == 0
+    a_tracks = table(out / "rec" / "tracks.parquet")
+    capsys.readouterr()
+    assert _process(str(tmp_path / "B" / "rec.mcap"), "--out", str(out)) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert f"{out / 'rec'} holds the outputs of another recording, {tmp_path / 'A' / 'rec.mcap'}" in err[0]
+    assert "--replace" in err[0]
+    assert table(out / "rec" / "tracks.parquet").equals(a_tracks)
+    # the same recording again replaces its own outputs, as a re-run should
+    assert _process(str(tmp_path / "A" / "rec.mcap"), "--out", str(out)) == 0
+    # --replace lets the other recording take the name
+    assert _process(str(tmp_path / "B" / "rec.mcap"), "--out", str(out), "--replace") == 0
+    summary = json.loads((out / "rec" / "summary.json").read_text())
+    assert Path(summary["recording"]).resolve() == (tmp_path / "B" / "rec.mcap").resolve()
