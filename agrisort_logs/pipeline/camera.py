@@ -28,6 +28,7 @@ __all__ = ["Camera", "Cameras"]
 log = logging.getLogger(__name__)
 
 _EARLIER_FRAMES = 4096
+_WARNED_FRAMES = 5  # skipped frames of one camera named on stderr; the rest are counted in summary.json
 """Tracker frames whose (frame index, stamp) are kept for backfilled boxes."""
 
 
@@ -78,7 +79,18 @@ class Camera:
             entry["stamp_ns"] = stamp_ns
         entry.update(log_time=log_time, reason=reason)
         self.summary.skipped.append(entry)
-        log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
+        n = self.summary.frames_skipped
+        if n < _WARNED_FRAMES:
+            log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
+        elif n == _WARNED_FRAMES:
+            log.warning(
+                "%s: %s frame %d skipped: %s; further skipped frames of this topic are not named here "
+                "(summary.json lists every one under cameras[].skipped)",
+                path,
+                self.info.topic,
+                index,
+                reason,
+            )
 
     def track(self, path: Path, frame: Frame, decoded: DecodedFrame) -> Tracks:
         """Track one decoded frame with its detections (bad ones dropped, counted and warned about)."""

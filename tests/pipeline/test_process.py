@@ -535,6 +535,28 @@ def test_corrupt_jpegs_are_skipped_counted_and_named(seq: Path, tmp_path: Path) 
     assert file_state(path) == before
 
 
+def test_many_corrupt_frames_are_named_five_times_then_only_counted(
+    seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    topic = "/camera/color/image_raw/compressed"
+    jpegs = [b"" if k % 3 else j for k, j in enumerate(frame_jpegs(seq))]  # two of every three empty
+    bad = [k for k in range(len(jpegs)) if k % 3]
+    assert len(bad) > 5
+    path = write_mcap(
+        tmp_path / "corrupt.mcap",
+        [McapTopic(topic, COMPRESSED), McapTopic(DET_TOPIC, DETECTIONS_TYPE)],
+        camera_messages(seq, 0, 1, jpegs=jpegs),
+    )
+    with caplog.at_level("WARNING"):
+        process_recording(path, tmp_path / "out", ProcessOptions())
+    named = [r.getMessage() for r in caplog.records if " skipped: " in r.getMessage()]
+    assert len(named) == 5, named
+    assert "further skipped frames of this topic are not named here" in named[-1]
+    cam = summary_json(tmp_path / "out" / "corrupt")["cameras"][0]
+    assert cam["frames_skipped"] == len(bad)
+    assert sorted(s["frame_index"] for s in cam["skipped"]) == bad
+
+
 def test_truncated_recording_is_processed_up_to_the_cut(
     cache: Cache, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
