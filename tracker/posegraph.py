@@ -60,6 +60,14 @@ def _points(pose: FloatArray, pts: FloatArray) -> FloatArray:
     return out
 
 
+def _points_many(poses: FloatArray, pts: FloatArray) -> FloatArray:
+    """``_points`` for (M, 3, 3) poses and their (M, G, 2) points at once."""
+    p = np.einsum("mab,mgb->mga", poses[:, :2, :2], pts) + poses[:, None, :2, 2]
+    w = np.einsum("mb,mgb->mg", poses[:, 2, :2], pts) + poses[:, None, 2, 2]
+    out: FloatArray = p / np.where(np.abs(w) < 1e-12, 1e-12, w)[..., None]
+    return out
+
+
 def _design(q: FloatArray, origin: FloatArray, scale: float) -> FloatArray:
     """(2n, 6) rows of D(q) - q in the node's six unknowns [a, b, tx, c, d, ty] for points q (n, 2)."""
     u = (q - origin) / scale
@@ -110,13 +118,13 @@ def align_poses(
         nodes = np.append(nodes, n - 1)
     node_of = np.minimum(np.searchsorted(nodes, np.arange(n), side="right") - 1, len(nodes) - 1)
     scale = float(np.median(sizes[:, 0]))
-    grid = [_GRID * sizes[i] for i in range(n)]
-    origin = np.array([_points(chained[i], grid[i][4:5])[0] for i in nodes])  # node centres in the row
+    node_poses = np.stack([chained[i] for i in nodes])
+    origin = _points_many(node_poses, (_GRID[4] * sizes[nodes])[:, None, :])[:, 0]  # node centres in the row
     active = list(range(len(closures)))
     dropped: list[int] = []
     while True:
         corr, residual = _solve(
-            chained, closures, active, nodes, origin, grid, scale, closure_weight, linear_prior
+            chained, closures, active, nodes, origin, sizes, scale, closure_weight, linear_prior
         )
         worst = int(np.argmax(residual)) if len(residual) else -1
         limit = max(max_residual_px, 3.0 * float(np.median(residual))) if len(residual) else 0.0
@@ -126,17 +134,14 @@ def align_poses(
                 corr, residual = np.zeros((len(nodes), 6)), np.zeros(0)
             break
         dropped.append(active.pop(worst))
-    mats = [_correction_matrix(corr[j], origin[j], scale) for j in range(len(nodes))]
-    aligned = []
-    for i in range(n):
-        j = int(node_of[i])
-        if nodes[j] == i or j + 1 >= len(nodes):
-            d = mats[j]
-        else:  # between two nodes: the corrections interpolated
-            a = (i - nodes[j]) / (nodes[j + 1] - nodes[j])
-            d = (1 - a) * mats[j] + a * mats[j + 1]
-        aligned.append(d @ chained[i])
-    return Alignment(aligned, len(active), sorted(dropped), residual.tolist(), time.perf_counter() - t0)
+    mats = np.stack([_correction_matrix(corr[j], origin[j], scale) for j in range(len(nodes))])
+    # between two nodes the corrections are interpolated
+    nxt = np.minimum(node_of + 1, len(nodes) - 1)
+    span = (nodes[nxt] - nodes[node_of]).astype(np.float64)
+    a = np.where(span > 0, (np.arange(n) - nodes[node_of]) / np.where(span > 0, span, 1.0), 0.0)
+    d = (1 - a)[:, None, None] * mats[node_of] + a[:, None, None] * mats[nxt]
+    aligned = np.einsum("nab,nbc->nac", d, np.stack(chained))
+    return Alignment(list(aligned), len(active), sorted(dropped), residual.tolist(), time.perf_counter() - t0)
 
 
 def _correction_matrix(c: FloatArray, origin: FloatArray, scale: float) -> FloatArray:
@@ -154,7 +159,7 @@ def _solve(
     active: list[int],
     nodes: NDArray[np.int64],
     origin: FloatArray,
-    grid: list[FloatArray],
+    sizes: FloatArray,
     scale: float,
     closure_weight: float,
     linear_prior: float,
@@ -175,19 +180,34 @@ def _solve(
         vals.append(sign * weight * block.ravel())
 
     # frame-to-frame: node j-1 and node j move node j's points alike (their weight: one over the number of
-    # frames between them, as the chain's error grows with them)
-    for j in range(1, m):
-        q = _points(chained[nodes[j]], grid[nodes[j]])
-        w = 1.0 / np.sqrt(nodes[j] - nodes[j - 1])
-        add(_design(q, origin[j - 1], scale), j - 1, count, 1.0, w)
-        add(_design(q, origin[j], scale), j, count, -1.0, w)
-        rhs.append(np.zeros(2 * len(q)))
-        count += 2 * len(q)
+    # frames between them, as the chain's error grows with them); built for all nodes at once
+    if m > 1:
+        later = nodes[1:]
+        poses = np.stack([chained[i] for i in later])  # (m-1, 3, 3)
+        pts = _GRID[None] * sizes[later][:, None, :]  # (m-1, G, 2): each frame's grid
+        q = _points_many(poses, pts)
+        w = 1.0 / np.sqrt(np.diff(nodes).astype(np.float64))
+        g = q.shape[1]
+        r0 = np.arange(m - 1)[:, None] * (2 * g)  # each pair's first row
+        for node_of_pair, sign in ((np.arange(m - 1), 1.0), (np.arange(1, m), -1.0)):
+            u = (q - origin[node_of_pair][:, None, :]) / scale  # (m-1, G, 2)
+            # rows 2k: [u0, u1, 1] in the node's columns 0-2; rows 2k+1: the same in columns 3-5
+            r = r0[:, :, None] + 2 * np.arange(g)[None, :, None] + np.array([0, 1])[None, None, :]
+            rr = np.repeat(r[..., None], 3, axis=3)  # (m-1, G, 2, 3)
+            base = 6 * node_of_pair[:, None, None, None] + np.array([[0, 1, 2], [3, 4, 5]])[None, None]
+            cc = np.broadcast_to(base, rr.shape)
+            v = np.concatenate([u, np.ones((*u.shape[:2], 1))], axis=2)[:, :, None, :]  # (m-1, G, 1, 3)
+            vv = np.broadcast_to(v, rr.shape) * (sign * w)[:, None, None, None]
+            rows.append(rr.ravel())
+            cols.append(cc.ravel())
+            vals.append(vv.ravel())
+        count = 2 * g * (m - 1)
+        rhs.append(np.zeros(count))
     spans = []
     node_of = np.searchsorted(nodes, np.arange(len(chained)), side="right") - 1
     for i in active:
         cl = closures[i]
-        g = grid[cl.frame]
+        g = _GRID * sizes[cl.frame]
         a = _points(chained[cl.keyframe] @ np.linalg.inv(cl.matrix), g)  # the frame's points by the keyframe
         b = _points(chained[cl.frame], g)  # by the chain
         jk, jf = int(node_of[cl.keyframe]), int(node_of[cl.frame])

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.errors import InputError
 from tracker.closures import Closure
+from tracker.errors import InputError
 from tracker.lsap import linear_sum_assignment
 from tracker.posegraph import Alignment, align_poses
 
