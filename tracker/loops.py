@@ -301,10 +301,10 @@ class LoopCloser:
         if inliers < self.min_inliers:
             self._reject("too few inliers")
             return None
+        # a similarity, not the full affine of the frame-to-frame motion: over 81 accepted closures of both
+        # varieties, an affine fitted to its inliers by least squares was further from the truth (mean 4.2
+        # against 3.8 px)
         measured = np.vstack([m, [0.0, 0.0, 1.0]])
-        # the similarity picks the inliers; a full affine fitted to them by least squares is the closure,
-        # as the frame-to-frame motion is affine (a tilted camera shears the view between two passes)
-        measured = _affine_refit(src[inl.ravel().astype(bool)], dst[inl.ravel().astype(bool)], measured)
         scale = np.sqrt(abs(np.linalg.det(measured[:2, :2])))
         w, h = self._size
         grid = _UNIT_GRID * (w, h)
@@ -322,12 +322,3 @@ class LoopCloser:
         self._pose = key.pose @ np.linalg.inv(measured)  # the frame's pose, from the map
         self._last_snap = self._time
         return Correction(correction, max(span, 1e-6))
-
-
-def _affine_refit(src: NDArray[np.float32], dst: NDArray[np.float32], fallback: FloatArray) -> FloatArray:
-    """The least-squares affine transform of ``src`` onto ``dst`` (3x3), or ``fallback`` where none is."""
-    a = np.hstack([src.astype(np.float64), np.ones((len(src), 1))])
-    sol, *_ = np.linalg.lstsq(a, dst.astype(np.float64), rcond=None)
-    out = np.eye(3)
-    out[:2, :] = sol.T
-    return out if np.all(np.isfinite(out)) else fallback

@@ -119,24 +119,6 @@ def test_a_frame_without_texture_is_not_a_closure() -> None:
     assert loops.closures == [] and loops.stats.accepted == 0
 
 
-def test_a_sheared_view_is_measured_as_the_affine_it_is() -> None:
-    # a tilted camera shears the view between two passes: the closure is the full affine, not the
-    # similarity that only picks its inliers (which would be off by the shear, several pixels)
-    pano, _ = _scene()
-    key = cv2.cvtColor(np.ascontiguousarray(pano[:, 300 : 300 + W]), cv2.COLOR_BGR2GRAY)
-    truth = np.array([[1.0, 0.08, -12.0], [0.0, 0.97, 6.0], [0.0, 0.0, 1.0]])
-    later = cv2.warpAffine(key, truth[:2], (W, H), borderMode=cv2.BORDER_REFLECT)
-    loops = LoopCloser(min_age_s=0.5, check_s=0.0, work_width=W)
-    loops.advance(np.eye(3), 0.0, (W, H))
-    assert loops.check(lambda: (key, 1.0)) is None  # the keyframe
-    loops.advance(np.eye(3), 1.0, (W, H))
-    assert loops.check(lambda: (later, 1.0), force=True) is not None
-    (closure,) = loops.closures
-    grid = np.array([[x, y, 1.0] for x in np.linspace(0, W, 9) for y in np.linspace(0, H, 5)])
-    error = np.linalg.norm((grid @ closure.matrix.T - grid @ truth.T)[:, :2], axis=1).mean()
-    assert error < 3.0, error  # a similarity fit to the same inliers is off by about 10 px
-
-
 def test_corrections_are_shared_by_how_long_ago_a_track_was_seen() -> None:
     shift = np.eye(3)
     shift[0, 2] = 100.0
