@@ -9,7 +9,7 @@ block is run and must exit 0. Lines that are not ours, or that need what the use
 model) or no test has, are listed in :data:`NOT_RUN` with the reason; an unknown line fails the test, so
 that a new command cannot be added to the README unrun. After the last line, every file left in the
 folder must be one that ``.gitignore`` covers (or a tracked file the README remakes). Inline
-``agrisort-logs ...`` spans are parsed by the real parser, so that their flags cannot drift either.
+``agrisort-logs ...`` spans are parsed by the real parser in ``tests/test_docs.py``, with the docs'.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shlex
 import shutil
 import subprocess
 import sys
@@ -29,9 +28,6 @@ from pathlib import Path
 import cv2
 import pytest
 
-from agrisort_logs.cli import build_parser
-from agrisort_logs.cli.reference import update_readme
-
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 
@@ -41,9 +37,6 @@ NOT_RUN = {
         "with the project; tests/detect runs --model on tiny ONNX models)"
     ),
     "bash scripts/setup.sh": "the two commands' set-up: tests/test_fresh_setup.py runs them in a fresh venv",
-    "yolo export": "the upstream ultralytics exporter, not a dependency of ours",
-    "python export.py": "the upstream YOLOv5 exporter, not a dependency of ours",
-    "bash benchmarks/run.sh": "the benchmarks (tens of minutes); not a test",
 }
 
 
@@ -192,26 +185,6 @@ def test_every_readme_line_has_a_rule() -> None:
             assert known, f"README line {line}: {command!r}"
 
 
-def _inline_commands(text: str) -> list[str]:
-    spans = re.findall(r"`(agrisort-logs [^`]+)`", text)
-    spans = [s for s in spans if len(s.split()) > 2]  # a command's name alone is prose, not a command line
-    return [s for s in spans if not re.search(r"[<\[]|\.\.\.|\bOUT\b|RECORDING|INPUT", s)]
-
-
-@pytest.mark.parametrize("span", _inline_commands(README.read_text(encoding="utf-8")))
-def test_inline_commands_parse(span: str) -> None:
-    command = re.split(r"\s(?:\\?\||>|;|&&)\s", span)[0]  # the part before a pipe or a redirection
-    argv = shlex.split(command)[1:]
-    try:
-        build_parser().parse_args(argv)
-    except SystemExit as err:
-        pytest.fail(f"README: `{span}` does not parse (exit {err.code})")
-
-
-def test_command_reference_is_current() -> None:
-    assert update_readme(README, check=True), "run: python -m agrisort_logs.cli.reference README.md"
-
-
 def _slug(title: str) -> str:
     s = title.strip().lower()
     s = re.sub(r"[^\w\- ]", "", s)
@@ -229,24 +202,8 @@ def test_links_inside_the_readme_resolve() -> None:
             slugs.add(_slug(line.lstrip("#")))
     for target in re.findall(r"\]\(#([^)]+)\)", text):
         assert target in slugs, f"README: link to #{target}, which no heading makes"
-    for path in re.findall(r"\]\((?!#|https?:)([^)]+)\)", text):
+    for path in re.findall(r"\]\((?!#|https?:)([^)#]+)(?:#[^)]*)?\)", text):  # anchors: tests/test_docs.py
         assert (ROOT / path).exists(), f"README: link to {path}, which is not in the repository"
-
-
-def _benchmark_commands(text: str) -> list[str]:
-    spans = re.findall(r"`(python benchmarks/\w+\.py[^`]*)`", text)
-    return sorted({re.sub(r"\[([^\]]*)\]", r"\1", s).strip() for s in spans})
-
-
-@pytest.mark.parametrize("command", _benchmark_commands(README.read_text(encoding="utf-8")))
-def test_benchmark_commands_parse(command: str) -> None:
-    """The benchmarks take minutes, so their command lines are checked by their own parsers (--help last)."""
-    argv = shlex.split(command)[1:]
-    run = subprocess.run(
-        [sys.executable, *argv, "--help"], cwd=ROOT, capture_output=True, text=True, timeout=120
-    )
-    assert run.returncode == 0, f"README: `{command}`: {run.stderr[-2000:]}"
-    assert "usage:" in run.stdout
 
 
 @pytest.mark.slow

@@ -133,7 +133,7 @@ def open_model(path: Path, device: str, trust_model: bool) -> Backend:
     if not trust_model:
         raise UntrustedModelError(
             f"{path} is a pickled PyTorch checkpoint, and loading one runs code from the file: export it to "
-            "TorchScript or ONNX (see the README), or pass --trust-model if you trust the file"
+            "TorchScript or ONNX (docs/model.md says how), or pass --trust-model if you trust the file"
         )
     return _open_checkpoint(path, device)
 
