@@ -1,4 +1,4 @@
-"""Each stage used on its own from Python, as the README shows: the same tracks as ``process``."""
+"""Each stage used on its own from Python, as docs/python.md shows: the same tracks as ``process``."""
 
 from __future__ import annotations
 
