@@ -181,6 +181,7 @@ def _benchmark_commands() -> list[str]:
 
 
 @pytest.mark.parametrize("command", _benchmark_commands())
+@pytest.mark.slow
 def test_benchmark_commands_parse(command: str) -> None:
     """The benchmarks take minutes, so their command lines are checked by their own parsers (--help last)."""
     argv = shlex.split(command)[1:]

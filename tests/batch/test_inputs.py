@@ -18,6 +18,7 @@ def _names(items: list[BatchItem], root: Path) -> list[str]:
     return [str(i.path.relative_to(root)) for i in items]
 
 
+@pytest.mark.slow
 def test_folders_are_searched_recursively_a_bag_folder_is_one_recording(recs: Path, tmp_path: Path) -> None:
     items = gather_inputs([recs], tmp_path / "out")
     assert _names(items, recs) == ["a.mcap", "b.mcap", "bad.mcap", "c.mcap", "e", "sub/d.mcap"]

@@ -30,6 +30,8 @@ from batch.kit import (
 
 from converters.recording import sequence_to_recording
 
+pytestmark = pytest.mark.slow  # batches of real recordings on the local pool, workers killed and resumed
+
 
 @pytest.fixture(scope="module")
 def first(recs: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, dict[str, Any]]:

@@ -18,6 +18,8 @@ from agrisort_logs.batch.run import plan_batch
 from agrisort_logs.detect import ModelOptions
 from agrisort_logs.pipeline.process import ProcessOptions
 
+pytestmark = pytest.mark.slow  # a batch whose workers run a model
+
 torch = pytest.importorskip("torch")
 
 CANDIDATES = np.array([[320, 320, 100, 60, 0.9], [100, 300, 40, 50, 0.6]], np.float32)

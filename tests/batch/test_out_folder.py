@@ -18,6 +18,8 @@ from agrisort_logs.batch.lock import OutputLock
 from agrisort_logs.batch.task import TaskSpec, run_task
 from agrisort_logs.pipeline.process import ProcessOptions
 
+pytestmark = pytest.mark.slow  # batches racing over one output folder
+
 
 def _batch(*argv: str) -> int:
     with contextlib.redirect_stdout(io.StringIO()):

@@ -18,6 +18,7 @@ def bb():
 
 @pytest.mark.parametrize("fmt", ["mcap", "ros1", "ros2-db3"])
 @pytest.mark.parametrize("motion", [False, True], ids=["decode", "motion"])
+@pytest.mark.slow
 def test_a_floor_task_decodes_each_frame_once_and_skips_the_detections(
     bb, demo_seq: Path, tmp_path: Path, fmt: str, motion: bool
 ) -> None:
@@ -27,6 +28,7 @@ def test_a_floor_task_decodes_each_frame_once_and_skips_the_detections(
     assert out["cpu_s"] > 0 and out["task_s"] > 0 and out["peak_rss_mb"] > 0
 
 
+@pytest.mark.slow
 def test_the_floor_cases_are_in_the_table_each_over_its_own_one_worker(
     bb, demo_seq: Path, tmp_path: Path
 ) -> None:

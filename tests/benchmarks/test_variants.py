@@ -61,6 +61,7 @@ def test_stitching_options_share_a_forward_pass_and_the_others_do_not(vm) -> Non
     assert vm.forward_key(replace(base, iou_threshold=0.3)) != key  # stitching reads it, and so does tracking
 
 
+@pytest.mark.slow
 def test_the_cached_forward_pass_is_reused_and_counts_as_the_tracker_does(
     vm, demo_seq: Path, tmp_path: Path
 ) -> None:

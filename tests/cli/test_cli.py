@@ -13,6 +13,7 @@ from agrisort_logs.cli import main
 from agrisort_logs.mot import read_results
 
 
+@pytest.mark.slow
 def test_track_then_eval(demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "res"
     assert main(["track", str(demo_seq), "--out", str(out), "--no-progress"]) == 0
@@ -31,12 +32,14 @@ def test_track_then_eval(demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureF
 
 @pytest.mark.parametrize("preset", ["paper", "default"])
 @pytest.mark.parametrize("cmc", ["lk-affine", "orb-homography", "none"])
+@pytest.mark.slow
 def test_track_presets_and_cmc(demo_seq: Path, tmp_path: Path, preset: str, cmc: str) -> None:
     assert main(["track", str(demo_seq), "--out", str(tmp_path), "--preset", preset, "--cmc", cmc,
                  "--no-progress"]) == 0
     assert (tmp_path / "DemoRow.txt").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_camera_motion_beats_a_static_camera(demo_seq: Path, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     scores = {}
@@ -49,6 +52,7 @@ def test_camera_motion_beats_a_static_camera(demo_seq: Path, tmp_path: Path,
     assert scores["lk-affine"] > scores["none"]
 
 
+@pytest.mark.slow
 def test_folder_of_sequences(demo_seq: Path, tmp_path: Path) -> None:
     root = tmp_path / "root"
     root.mkdir()
@@ -106,6 +110,7 @@ def test_corrupt_frame_is_skipped_and_named(demo_seq: Path, tmp_path: Path,
     assert cv2.imread(str(bad)) is None
 
 
+@pytest.mark.slow
 def test_demo_command(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -119,6 +124,7 @@ def test_demo_command(
     assert (tmp_path / "results" / "DemoRow.txt").is_file()
 
 
+@pytest.mark.slow
 def test_track_drops_nan_detections_with_a_warning(
     demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -53,10 +53,12 @@ def complete(line: str, cwd: Path | None = None) -> list[str]:
     ],
     ids=["subcommand", "flag", "choice", "shell"],
 )
+@pytest.mark.slow
 def test_the_script_completes(line: str, offered: list[str]) -> None:
     assert sorted(set(complete(line)) - {"-h", "--help"}) == offered
 
 
+@pytest.mark.slow
 def test_a_recording_argument_completes_as_a_file(tmp_path: Path) -> None:
     (tmp_path / "field_row.mcap").write_bytes(b"")
     (tmp_path / "field_bag").mkdir()
@@ -88,6 +90,7 @@ def test_completion_prints_the_shell_code(shell: str, capsys: pytest.CaptureFixt
     assert registered in code
 
 
+@pytest.mark.slow
 def test_bash_loads_the_code_and_completes(tmp_path: Path) -> None:
     """What ``eval "$(agrisort-logs completion bash)"`` sets up, driven as bash drives it on TAB."""
     script = r"""

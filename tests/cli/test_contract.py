@@ -119,6 +119,7 @@ CASES = [
 
 
 @pytest.mark.parametrize(("argv", "code"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+@pytest.mark.slow
 def test_exit_code(
     inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], code: int
 ) -> None:
@@ -142,6 +143,7 @@ SCRIPT_CASES = [
 
 
 @pytest.mark.parametrize(("argv", "code"), [c[1:] for c in SCRIPT_CASES], ids=[c[0] for c in SCRIPT_CASES])
+@pytest.mark.slow
 def test_exit_code_of_the_installed_script(
     inputs: dict[str, Path], tmp_path: Path, argv: list[str], code: int
 ) -> None:
@@ -234,6 +236,7 @@ JSON_CASES = [
 @pytest.mark.parametrize(
     ("argv", "code", "check"), [c[1:] for c in JSON_CASES], ids=[c[0] for c in JSON_CASES]
 )
+@pytest.mark.slow
 def test_json_output(
     inputs: dict[str, Path],
     tmp_path: Path,

@@ -51,6 +51,7 @@ def test_the_check_would_catch_the_gui_opencv(no_libgl: dict[str, str]) -> None:
 
 
 @pytest.mark.parametrize("command", ["", *SUBCOMMANDS])
+@pytest.mark.slow
 def test_every_subcommand_starts_without_libgl(command: str, no_libgl: dict[str, str]) -> None:
     argv = [str(SCRIPT), *([command] if command else []), "--help"]
     done = subprocess.run(argv, env=no_libgl, capture_output=True, text=True, timeout=120, check=False)
@@ -59,6 +60,7 @@ def test_every_subcommand_starts_without_libgl(command: str, no_libgl: dict[str,
     assert "usage: agrisort-logs" in done.stdout
 
 
+@pytest.mark.slow
 def test_opencv_and_trackeval_work_without_libgl(no_libgl: dict[str, str]) -> None:
     """What ``eval`` and the image decoding load, imported and used in a process without libGL."""
     code = (

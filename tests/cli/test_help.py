@@ -54,6 +54,7 @@ def test_no_arguments_prints_the_help(capsys: pytest.CaptureFixture[str]) -> Non
     assert "examples:" in out and err == ""
 
 
+@pytest.mark.slow
 def test_the_installed_script_alone_prints_the_help() -> None:
     done = subprocess.run([str(SCRIPT)], capture_output=True, text=True, timeout=120, check=False)
     assert (done.returncode, done.stderr) == (0, "")

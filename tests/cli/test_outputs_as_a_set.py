@@ -16,6 +16,8 @@ from recordings import file_state, render
 
 from converters.recording import sequence_to_recording, write_frames_recording
 
+pytestmark = pytest.mark.slow  # whole process runs killed, interrupted, out of disk
+
 RUN = "from agrisort_logs.cli import main; raise SystemExit(main())"
 LIMITED = (
     "import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "

@@ -25,6 +25,7 @@ def _summary(out: Path, name: str) -> dict[str, object]:
     return data
 
 
+@pytest.mark.slow
 def test_two_recordings_with_one_stem_keep_both_results(
     seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -41,6 +41,7 @@ def _error(capsys: pytest.CaptureFixture[str]) -> str:
     return err[0]
 
 
+@pytest.mark.slow
 def test_recording_both_ways(recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["convert", str(recording), str(tmp_path / "row.bag")]) == 0
     assert (

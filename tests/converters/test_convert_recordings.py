@@ -123,6 +123,7 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> None:
 
 @needs_shared
 @pytest.mark.parametrize("name", ROS1_BAGS)
+@pytest.mark.slow
 def test_ros1_bag_to_mcap_and_back(tmp_path: Path, name: str) -> None:
     src = RECORDINGS / "ros1" / name
     before = _tree_hash(src)
@@ -153,6 +154,7 @@ def test_ros1_bag_to_mcap_matches_rosbags_convert(tmp_path: Path, name: str) -> 
 
 @needs_shared
 @pytest.mark.parametrize("name", ROS2_BAGS)
+@pytest.mark.slow
 def test_ros2_recording_to_bag_and_back(tmp_path: Path, name: str) -> None:
     src = RECORDINGS / "ros2" / name
     bag = convert_recording(src, tmp_path / "x.bag", "ros1")
@@ -185,6 +187,7 @@ def test_service_events_convert_between_ros2_formats_and_are_left_out_of_a_bag(t
 
 
 @pytest.mark.parametrize("fmt", ["mcap", "ros1", "ros2-mcap"])
+@pytest.mark.slow
 def test_converter_written_recordings_round_trip(tmp_path: Path, demo_seq: Path, fmt: str) -> None:
     """A recording written by sequence_to_recording (images + detections) survives ROS 1 <-> ROS 2."""
     src = sequence_to_recording(

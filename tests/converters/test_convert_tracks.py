@@ -27,6 +27,8 @@ from converters.recording import sequence_to_recording
 from converters.render import render_tracks
 from tracker import TrackerConfig
 
+pytestmark = pytest.mark.slow  # processed recordings drawn into MP4s and scored
+
 TUD = SHARED / "reference" / "motmetrics"
 
 

@@ -145,6 +145,7 @@ def _check_recording(msgs: list[tuple[str, int, Any]], seq: Path, image: str, fr
 
 @pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("image", ["jpeg", "png", "rgb8", "bgr8", "mono8", "rgb8-padded"])
+@pytest.mark.slow
 def test_every_format_and_image_kind_reads_back_with_anyreader(
     seq: Path, tmp_path: Path, fmt: str, image: str
 ) -> None:

@@ -23,6 +23,7 @@ from agrisort_logs.detect.yolo.metadata import ModelMetadata, from_config_txt, f
 from agrisort_logs.errors import AgrisortLogsError, UsageError
 
 
+@pytest.mark.slow
 def test_the_package_imports_neither_runtime() -> None:
     code = (
         "import sys, agrisort_logs.detect.yolo; print('torch' in sys.modules, 'onnxruntime' in sys.modules)"

@@ -11,7 +11,10 @@ from conftest import SHARED
 from agrisort_logs.detect.yolo import YoloDetector, load_detector
 
 MODELS = SHARED / "models"
-pytestmark = pytest.mark.skipif(not MODELS.is_dir(), reason=f"{MODELS} is absent (the shared model files)")
+pytestmark = [
+    pytest.mark.skipif(not MODELS.is_dir(), reason=f"{MODELS} is absent (the shared model files)"),
+    pytest.mark.slow,  # the shared YOLOv8 model on full-size frames
+]
 
 # models/README.md: fruits.jpg (512x480) at conf 0.25, IoU 0.45
 FRUITS = [

@@ -190,6 +190,7 @@ def build(tmp_path: Path, case: str, suffix: str, dynamic: bool = True) -> Path:
 
 @pytest.mark.parametrize("suffix", [".torchscript", ".onnx"])
 @pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.slow
 def test_layouts_letterbox_and_nms(tmp_path: Path, case: str, suffix: str) -> None:
     det = load_detector(build(tmp_path, case, suffix))
     assert str(det.layout) == CASES[case][4]
@@ -240,6 +241,7 @@ def test_odd_padding_rounds_as_the_exporters(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("suffix", [".torchscript", ".onnx"])
+@pytest.mark.slow
 def test_batches_fixed_and_dynamic(tmp_path: Path, suffix: str, monkeypatch: pytest.MonkeyPatch) -> None:
     grey = np.full((720, 1280), 255, np.uint8)
     frames = [frame(1280, 720, RED), frame(1280, 720, BLUE), grey, grey[:, :, None]]

@@ -51,6 +51,8 @@ from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.recording import open_recording
 from converters.recording import sequence_to_recording
 
+pytestmark = pytest.mark.slow  # property tests over mutated recordings
+
 SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 RECORDINGS = SHARED / "recordings"
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros1.decoder import DecoderFactory
@@ -30,6 +31,7 @@ def _bag_to_ros1_mcap(bag: Path, out: Path) -> None:
         writer.finish()
 
 
+@pytest.mark.slow
 def test_ros1_profile_mcap_round_trip(demo_seq: Path, tmp_path: Path) -> None:
     bag = sequence_to_recording(demo_seq, tmp_path / "row.bag", fmt="ros1").path
     rec = tmp_path / "row_ros1.mcap"

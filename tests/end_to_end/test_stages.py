@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from agrisort_logs.detect import Detections, Frame, TopicDetections
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
@@ -15,6 +16,7 @@ from converters.recording import sequence_to_recording
 from tracker import AgriSORT, TrackerConfig
 
 
+@pytest.mark.slow
 def test_stages_by_hand_give_the_tracks_of_process(demo_seq: Path, tmp_path: Path) -> None:
     rec_path = sequence_to_recording(demo_seq, tmp_path / "row.mcap", detections_latency_ns=20_000_000).path
     rows: list[tuple[int, int]] = []  # (frame index, track id)

@@ -61,6 +61,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.mark.parametrize("mask", [0o022, 0o077])
+@pytest.mark.slow
 def test_process_outputs_follow_the_umask(mask: int, small: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     code = f"import os; os.umask({mask:#o}); from agrisort_logs.cli import main; raise SystemExit(main())"

@@ -41,6 +41,7 @@ def test_u_turn_keeps_ids_with_world_memory(demo_seq: Path) -> None:
     assert counts["paper"] > counts["default"]  # without memory, bunches seen again get new IDs
 
 
+@pytest.mark.slow
 def test_demo_command_processes_its_own_field_recording(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

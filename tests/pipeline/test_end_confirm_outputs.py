@@ -100,6 +100,7 @@ def _last_frame_topics(path: Path, image_topic: str) -> tuple[list[tuple[int, tu
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.slow
 def test_process_puts_the_bunch_entering_in_the_last_frame_in_every_output(
     late_mcap: Path, tmp_path: Path, name: str
 ) -> None:

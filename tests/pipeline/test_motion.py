@@ -6,12 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from agrisort_logs.pipeline.process import process_recording
 from agrisort_logs.write.tables import MOTION_TERMS
 from converters.recording import sequence_to_recording
 
 
+@pytest.mark.slow
 def test_motion_table_matches_the_true_camera_motion(demo_seq: Path, tmp_path: Path) -> None:
     rec = sequence_to_recording(demo_seq, tmp_path / "row.mcap")
     summary = process_recording(rec.path, tmp_path / "out")

@@ -72,6 +72,7 @@ CASES = [
 
 
 @pytest.mark.parametrize(("shift", "method"), CASES)
+@pytest.mark.slow
 def test_stamped_detections_pair_within_the_tolerance(tmp_path: Path, shift: object, method: str) -> None:
     stamps = [stamp_of(k) for k in range(FRAMES)]
     path = _recording(tmp_path, stamps, [shift(s) for s in stamps])  # type: ignore[operator]
@@ -80,6 +81,7 @@ def test_stamped_detections_pair_within_the_tolerance(tmp_path: Path, shift: obj
     assert pairing["method"] == method and pairing["frames_paired_by_stamp"] == FRAMES
 
 
+@pytest.mark.slow
 def test_unstamped_detections_pair_in_order(tmp_path: Path) -> None:
     path = _recording(tmp_path, [0] * FRAMES, [0] * FRAMES)  # neither images nor detections stamped
     pairing, missing, n = _run(path, tmp_path / "out")
@@ -93,6 +95,7 @@ def test_unstamped_detections_pair_in_order(tmp_path: Path) -> None:
     assert (a["frame_index"], a["x"]) == (b["frame_index"], b["x"])  # the same frames got the same boxes
 
 
+@pytest.mark.slow
 def test_detector_clock_is_a_loud_warning(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     stamps = [stamp_of(k) for k in range(FRAMES)]
     path = _recording(tmp_path, stamps, [s + 12_000_000 for s in stamps])  # the detector's own clock
@@ -126,6 +129,7 @@ BAD = [
 
 
 @pytest.mark.parametrize(("box", "score", "reason"), BAD)
+@pytest.mark.slow
 def test_a_bad_detection_is_dropped_and_counted(
     tmp_path: Path, caplog: pytest.LogCaptureFixture, box: list[float], score: float, reason: str
 ) -> None:
@@ -148,6 +152,7 @@ def test_a_bad_detection_is_dropped_and_counted(
     assert np.isfinite(table["x"]).all() and len(table["x"]) == cam.detections
 
 
+@pytest.mark.slow
 def test_det_txt_frames_beyond_the_recording_are_warned_about(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

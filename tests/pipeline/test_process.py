@@ -275,6 +275,7 @@ IDS = [f"{f}-{i}" for f, i in CASES]
 
 
 @pytest.mark.parametrize(("fmt", "image"), CASES, ids=IDS)
+@pytest.mark.slow
 def test_process_end_to_end(cache: Cache, fmt: str, image: str) -> None:
     info = cache.recording(fmt, image)
     before = file_state(info.path)
@@ -474,6 +475,7 @@ def slow_seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return seq
 
 
+@pytest.mark.slow
 def test_dt_comes_from_the_stamps(slow_seq: Path, tmp_path: Path) -> None:
     """At 1 frame/s with a dropped frame, tracks coast at most max_coast_s (2 s) of stamps after their last
     detection; with dt = 1/30 s (no stamps) they would coast to the end of the recording."""
@@ -613,6 +615,7 @@ def test_two_cameras_in_one_pass(
     assert rows(table, RIGHT) != rows(table, LEFT)
 
 
+@pytest.mark.slow
 def test_two_cameras_mapping_is_honoured(two_cameras: Path, tmp_path: Path) -> None:
     """Swapping the detections topics changes the tracks: the mapping is what pairs them."""
     right = process_recording(two_cameras, tmp_path / "a", ProcessOptions(image_topics=[RIGHT]))

@@ -69,6 +69,7 @@ def _topic_counts(path: Path) -> dict[str, int]:
 
 
 @pytest.mark.parametrize("batch", [1, 3])
+@pytest.mark.slow
 def test_the_model_detects_every_frame(model: Path, recording: Path, tmp_path: Path, batch: int) -> None:
     out = tmp_path / "out"
     args = ["process", str(recording), "--out", str(out), "--model", str(model), "--batch", str(batch)]
@@ -92,6 +93,7 @@ def test_the_model_detects_every_frame(model: Path, recording: Path, tmp_path: P
     assert pq.read_table(folder / "tracks.parquet").num_rows > 0
 
 
+@pytest.mark.slow
 def test_batches_give_the_same_tables(model: Path, recording: Path, tmp_path: Path) -> None:
     tables = []
     for batch in ("1", "4"):

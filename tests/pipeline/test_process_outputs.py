@@ -105,6 +105,7 @@ def _check_annotated(summary: ProcessSummary, folder: Path) -> dict[str, Any]:
     return got
 
 
+@pytest.mark.slow
 def test_backfilled_boxes_are_in_the_frames_they_belong_to(row_mcap: Path, tmp_path: Path) -> None:
     """Default preset: tracks confirmed after a few frames, their earlier boxes drawn in those frames.
 
@@ -116,6 +117,7 @@ def test_backfilled_boxes_are_in_the_frames_they_belong_to(row_mcap: Path, tmp_p
     _check_annotated(summary, folder)
 
 
+@pytest.mark.slow
 def test_backfill_without_stitching_still_places_the_boxes(row_mcap: Path, tmp_path: Path) -> None:
     """A causal tracker that backfills (offline_stitch off): the ids stay, the boxes go where they belong."""
     config = TrackerConfig.preset("default", offline_stitch=False)
@@ -125,6 +127,7 @@ def test_backfill_without_stitching_still_places_the_boxes(row_mcap: Path, tmp_p
     _check_annotated(summary, folder)
 
 
+@pytest.mark.slow
 def test_the_paper_preset_counts_its_tracks(row_mcap: Path, tmp_path: Path) -> None:
     """No backfill, no held replay: the messages are written as the frames are tracked."""
     summary, folder = _process(row_mcap, tmp_path / "out", TrackerConfig.preset("paper"))
@@ -132,6 +135,7 @@ def test_the_paper_preset_counts_its_tracks(row_mcap: Path, tmp_path: Path) -> N
     _check_annotated(summary, folder)
 
 
+@pytest.mark.slow
 def test_ros1_bag_has_a_ros1_count_topic(tmp_path: Path) -> None:
     """A ROS 1 bag's annotated.bag: std_msgs/UInt32 with its ROS 1 md5, one per frame, rosbags reads it."""
     seq = render(tmp_path / "seq", SPEC)
@@ -187,6 +191,7 @@ def _named_topics(layout: dict[str, Any]) -> set[str]:
     return topics
 
 
+@pytest.mark.slow
 def test_the_output_folder_has_a_foxglove_layout_of_its_topics(row_mcap: Path, tmp_path: Path) -> None:
     summary, folder = _process(row_mcap, tmp_path / "out")
     path = folder / "foxglove-layout.json"

@@ -51,6 +51,7 @@ def _best_frame(b: dict[str, Any], fps: float) -> float:
     return (b["best_stamp_ns"] - DEFAULT_START_NS) * fps / 1e9
 
 
+@pytest.mark.slow
 def test_rows_from_a_topic(recording: Path, tmp_path: Path) -> None:
     opts = ProcessOptions(rows=RowOptions(row_topic="/row", depth_topic=""))
     summary = process_recording(recording, tmp_path, opts)
@@ -62,6 +63,7 @@ def test_rows_from_a_topic(recording: Path, tmp_path: Path) -> None:
     assert all(b["distance_m"] is None and b["width_cm"] is None for b in bunches)  # no depth asked
 
 
+@pytest.mark.slow
 def test_rows_from_a_csv(recording: Path, tmp_path: Path) -> None:
     start = DEFAULT_START_NS
     switch = start + round(20 * 1e9 / 15.0)
@@ -74,6 +76,7 @@ def test_rows_from_a_csv(recording: Path, tmp_path: Path) -> None:
         assert b["row_id"] == ("7" if b["best_stamp_ns"] < switch else "8")
 
 
+@pytest.mark.slow
 def test_rows_from_gnss_and_a_row_map_with_sizes(recording: Path, demo_seq: Path, tmp_path: Path) -> None:
     sensors = DemoSensors(demo_seq)
     row_map = sensors.write_row_map(tmp_path / "rows.geojson")
@@ -95,6 +98,7 @@ def test_rows_from_gnss_and_a_row_map_with_sizes(recording: Path, demo_seq: Path
     assert s["sensors"]["depth_topic"] == DEPTH_TOPIC and s["sensors"]["boxes_with_depth"] > 0
 
 
+@pytest.mark.slow
 def test_depth_found_without_being_named(recording: Path, tmp_path: Path) -> None:
     """RealSense's aligned_depth_to_color topic and the camera_info beside the colour topic are found."""
     summary = process_recording(recording, tmp_path, ProcessOptions())
@@ -125,6 +129,7 @@ def test_bad_row_options_fail_before_anything_is_written(
     assert not (tmp_path / "walk").exists()
 
 
+@pytest.mark.slow
 def test_a_csv_without_this_recording(recording: Path, tmp_path: Path) -> None:
     csv = tmp_path / "rows.csv"
     csv.write_text("recording,row_id,start,end\nother,1,0,1\n")
@@ -133,6 +138,7 @@ def test_a_csv_without_this_recording(recording: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "out" / "walk").exists()
 
 
+@pytest.mark.slow
 def test_cli_row_flags(recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     assert main(["process", str(recording), "--out", str(out), "--row-topic", "/row", "--no-progress"]) == 0
@@ -144,6 +150,7 @@ def test_cli_row_flags(recording: Path, tmp_path: Path, capsys: pytest.CaptureFi
     assert "--row-map" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_two_passes_of_one_row_count_each_bunch_once(
     recording: Path, demo_seq: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

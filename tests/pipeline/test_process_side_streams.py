@@ -40,6 +40,7 @@ def _with_k(sensors: DemoSensors, k: list[float]) -> list[SideTopic]:
     [[0.0] * 9, [math.nan] * 9, [1e-300, 0, 320, 0, 1e-300, 180, 0, 0, 1]],
     ids=["zeros", "nan", "tiny-focal"],
 )
+@pytest.mark.slow
 def test_an_unusable_camera_info_leaves_sizes_empty_and_keeps_the_rest(
     demo_seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture, k: list[float]
 ) -> None:
@@ -57,6 +58,7 @@ def test_an_unusable_camera_info_leaves_sizes_empty_and_keeps_the_rest(
     assert "give the intrinsics" not in warned[0]
 
 
+@pytest.mark.slow
 def test_undecodable_fixes_are_counted_with_one_warning(
     demo_seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -78,6 +80,7 @@ def test_undecodable_fixes_are_counted_with_one_warning(
     assert s["bunches"] > 0
 
 
+@pytest.mark.slow
 def test_a_det_txt_row_that_is_not_a_number_is_counted_in_the_summary(demo_seq: Path, tmp_path: Path) -> None:
     rec = tmp_path / "walk.mcap"
     sequence_to_recording(demo_seq, rec, detections_topic=None)

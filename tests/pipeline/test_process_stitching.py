@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -29,6 +30,7 @@ def _channel_ids(path: Path) -> tuple[set[int], list[int]]:
     return ids, times
 
 
+@pytest.mark.slow
 def test_the_final_ids_are_everywhere(demo_seq: Path, tmp_path: Path) -> None:
     rec = sequence_to_recording(demo_seq, tmp_path / "row.mcap", detections_latency_ns=20_000_000).path
     # world memory off: the U-turn leaves tracklets for stitching to join (the default re-finds them online)
@@ -49,6 +51,7 @@ def test_the_final_ids_are_everywhere(demo_seq: Path, tmp_path: Path) -> None:
     assert not list((tmp_path / "out" / "row").glob(".*"))  # no spool left in the output folder
 
 
+@pytest.mark.slow
 def test_the_paper_preset_stays_causal(demo_seq: Path, tmp_path: Path) -> None:
     rec = sequence_to_recording(demo_seq, tmp_path / "row.mcap").path
     summary = process_recording(rec, tmp_path / "out", ProcessOptions(config=TrackerConfig.preset("paper")))
@@ -57,6 +60,7 @@ def test_the_paper_preset_stays_causal(demo_seq: Path, tmp_path: Path) -> None:
     assert "stitch" not in summary.timings_s
 
 
+@pytest.mark.slow
 def test_row_positions_are_the_true_world_positions(demo_seq: Path, tmp_path: Path) -> None:
     """row_x, row_y: each box centre carried into the first frame's pixels by the chained motion, which
     the true chained motion of the demo row (camera/homographies.txt) confirms."""

@@ -40,6 +40,7 @@ def _process(rec: Path, out: Path, rows: RowOptions) -> tuple[list[dict[str, Any
     return bunches, json.loads(Path(summary.outputs["summary"]).read_text())
 
 
+@pytest.mark.slow
 def test_every_gnss_fix_unusable_leaves_every_bunch_unassigned_and_says_so(
     demo_seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -60,6 +61,7 @@ def test_every_gnss_fix_unusable_leaves_every_bunch_unassigned_and_says_so(
     )
 
 
+@pytest.mark.slow
 def test_a_row_map_with_longitude_and_latitude_swapped_is_warned_about(
     demo_seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -80,6 +82,7 @@ def test_a_row_map_with_longitude_and_latitude_swapped_is_warned_about(
     assert len(warned) == 1 and "[longitude, latitude]" in warned[0], warned
 
 
+@pytest.mark.slow
 def test_a_rows_csv_of_another_day_is_warned_about(
     demo_seq: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

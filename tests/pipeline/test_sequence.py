@@ -58,6 +58,7 @@ def damaged(demo_seq: Path, tmp_path: Path) -> tuple[Path, dict[int, Path]]:
     return seq, paths
 
 
+@pytest.mark.slow
 def test_damaged_frames_are_skipped_counted_and_named_with_nothing_from_the_decoder(
     damaged: tuple[Path, dict[int, Path]],
     tmp_path: Path,
@@ -107,6 +108,7 @@ def test_read_frame_gives_what_imread_gives(demo_seq: Path, tmp_path: Path) -> N
         assert np.array_equal(read_frame(p), want), p
 
 
+@pytest.mark.slow
 def test_track_sequence_stitches_offline_with_the_default_preset(demo_seq: Path, tmp_path: Path) -> None:
     from agrisort_logs.mot import read_results, read_sequence_info
     from agrisort_logs.pipeline.sequence import track_sequence

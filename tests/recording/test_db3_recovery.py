@@ -72,6 +72,7 @@ def cut_copy(db: Path, out: Path, fraction: float) -> Path:
 
 @pytest.mark.parametrize("target", ["file", "folder"])
 @pytest.mark.parametrize("fraction", FRACTIONS)
+@pytest.mark.slow
 def test_cut_db3_gives_the_readable_rows_and_says_truncated(
     bag: Path, tmp_path: Path, fraction: float, target: str
 ) -> None:
@@ -134,6 +135,7 @@ def test_cut_at_every_page_boundary_never_raises_anything_else(bag: Path, tmp_pa
         assert truncated and not Counter(got) - original
 
 
+@pytest.mark.slow
 def test_cuts_inside_a_page_never_give_wrong_bytes(bag: Path, tmp_path: Path) -> None:
     """Cut inside a page, SQLite would read the page's missing end as zeros (rows with wrong bytes, 27 over
     200 such cuts of this bag when read in place): only whole pages are read."""
@@ -155,6 +157,7 @@ def test_intact_db3_is_not_truncated(bag: Path) -> None:
     assert Counter(got) == Counter(db3_rows(bag))
 
 
+@pytest.mark.slow
 def test_process_a_cut_db3_bag(tmp_path: Path) -> None:
     seq = render(tmp_path / "seq")
     store = make_typestore(2)

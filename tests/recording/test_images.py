@@ -236,6 +236,7 @@ def test_malformed_protobuf_is_a_frame_error() -> None:
         image_message("std_msgs/msg/String", SimpleNamespace(data="x"))
 
 
+@pytest.mark.slow
 def test_fast_decode_tracks_like_a_full_decode(tmp_path: Path) -> None:
     """Decoding JPEGs at a reduced scale gives the tracks a full decode (resized by the estimator) gives."""
     seq = render_demo(tmp_path / "seq", DemoSpec(frames=60, width=1280, height=720, bunches=14))
@@ -345,6 +346,7 @@ def _encode(img: np.ndarray, params: list[int]) -> bytes:
     return buf.tobytes()
 
 
+@pytest.mark.slow
 def test_valid_jpegs_decode_exactly_as_opencv_does(demo_seq: Path, capfd: pytest.CaptureFixture[str]) -> None:
     """No false positives: every valid JPEG decodes at every scale, to OpenCV's own pixels."""
     jpegs = _valid_jpegs(demo_seq)
@@ -447,6 +449,7 @@ def test_the_capture_passes_on_whole_lines(writes: list[bytes], expected: list[b
     assert capture._new_output(sink, final=True) == rest  # the end of a run passes on what is left
 
 
+@pytest.mark.slow
 def test_process_skips_and_counts_corrupt_jpegs_and_prints_no_decoder_line(
     tmp_path: Path, capfd: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
 ) -> None:

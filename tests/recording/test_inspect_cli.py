@@ -79,6 +79,7 @@ def out_files(out: Path) -> list[str]:
 # ----------------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_process_prints_the_table(rec: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["process", str(rec), "--out", str(tmp_path), "--no-progress"]) == 0
     captured = capsys.readouterr()
@@ -108,6 +109,7 @@ def test_process_json(rec: Path, tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert printed["cameras"][0]["image_topic"] == IMAGE_TOPIC and printed["truncated"] is False
 
 
+@pytest.mark.slow
 def test_process_several_cameras_with_detections_topic_pairs(
     two: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import zstandard
 
 from agrisort_logs.recording.opening import open_recording
@@ -56,6 +57,7 @@ def _limited() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))  # 3 GiB: the old reader needed 8
 
 
+@pytest.mark.slow
 def test_the_bomb_is_skipped_quickly_in_bounded_memory(tmp_path: Path) -> None:
     zeros = b"\0" * (BOMB - 9)
     path = _mcap(tmp_path / "bomb.mcap", _chunk(_record(0x80, zeros), "zstd"))
@@ -73,6 +75,7 @@ def test_the_bomb_is_skipped_quickly_in_bounded_memory(tmp_path: Path) -> None:
     assert any("decompression bomb" in d and "256.0 MiB" in d for d in report["damage"]), report["damage"]
 
 
+@pytest.mark.slow
 def test_a_chunk_is_not_inflated_past_what_it_declares(tmp_path: Path) -> None:
     lie = _chunk(_record(0x80, b"\0" * (200 << 20)), "zstd", declared=1 << 20)
     path = _mcap(tmp_path / "lie.mcap", lie)

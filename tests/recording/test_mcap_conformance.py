@@ -113,6 +113,7 @@ def _check_file(mcap: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.parametrize("group", sorted({f.parent.name for f in FILES}) or ["none"])
+@pytest.mark.slow
 def test_conformance_suite(group: str, capsys: pytest.CaptureFixture[str]) -> None:
     """Every file of one input group (OneMessage, TenMessages...): its records, and inspect's counts."""
     failures = []

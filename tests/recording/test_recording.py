@@ -233,6 +233,7 @@ def chunked_zstd(seq: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     ],
     ids=lambda v: str(v),
 )
+@pytest.mark.slow
 def test_built_recording_reads_like_the_reference_reader(
     seq: Path, tmp_path: Path, fmt: str, image: str, compression: str | None
 ) -> None:

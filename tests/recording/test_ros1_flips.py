@@ -41,6 +41,7 @@ def _read(path: Path) -> None:
         assert "\n" not in str(err)
 
 
+@pytest.mark.slow
 def test_every_flipped_byte_reads_or_fails_cleanly(bag: bytes, tmp_path: Path) -> None:
     bit = 0x41  # a low bit (a length off by one) and a high one (a length far off)
     path = tmp_path / "flipped.bag"

@@ -114,6 +114,7 @@ def metadata(folder: Path, names: list[str], storage: str) -> None:
 
 @pytest.mark.parametrize("layout", ["consecutive", "interleaved"])
 @pytest.mark.parametrize("storage", sorted(BUILDERS))
+@pytest.mark.slow
 def test_split_bag_without_metadata_is_merged_by_log_time(
     seq: Path, tmp_path: Path, storage: str, layout: str
 ) -> None:
@@ -163,6 +164,7 @@ def test_ties_across_splits_come_in_natural_file_order(tmp_path: Path, storage: 
 
 
 @pytest.mark.parametrize("storage", sorted(BUILDERS))
+@pytest.mark.slow
 def test_split_listed_in_metadata_but_missing_is_damage(seq: Path, tmp_path: Path, storage: str) -> None:
     build, suffix = BUILDERS[storage]
     folder = build(tmp_path / "rec", seq, "interleaved")
@@ -183,6 +185,7 @@ def test_split_listed_in_metadata_but_missing_is_damage(seq: Path, tmp_path: Pat
 
 @pytest.mark.parametrize("layout", ["consecutive", "interleaved"])
 @pytest.mark.parametrize("storage", sorted(BUILDERS))
+@pytest.mark.slow
 def test_process_a_split_bag_pairs_every_frame_with_its_detections(
     seq: Path, tmp_path: Path, storage: str, layout: str
 ) -> None:
@@ -197,6 +200,7 @@ def test_process_a_split_bag_pairs_every_frame_with_its_detections(
     assert cam.detections > 0 and cam.tracks > 0
 
 
+@pytest.mark.slow
 def test_process_a_split_bag_with_a_missing_split_says_truncated(seq: Path, tmp_path: Path) -> None:
     folder = mcap_split_bag(tmp_path / "rec", seq, "consecutive")
     metadata(folder, [f"rec_{i}.mcap" for i in range(SPLITS)], "mcap")

@@ -188,6 +188,7 @@ def test_unchunked_mcap_missing_a_message_that_its_statistics_count_is_damaged(t
 
 # -- end to end ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("crcs", ["crcs", "no-crcs"])
+@pytest.mark.slow
 def test_process_an_unchunked_mcap_is_not_truncated(tmp_path: Path, crcs: str) -> None:
     seq = render(tmp_path / "seq")
     topics = [

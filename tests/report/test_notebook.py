@@ -47,6 +47,8 @@ from agrisort_logs.report import (
 )
 from agrisort_logs.report.notebook import SUMMARY_TAG, with_parameters
 
+pytestmark = pytest.mark.slow  # the notebook run by a Jupyter kernel
+
 REPO = Path(__file__).resolve().parents[2]
 ROWS = ("row-A3", "row-B7")
 VARIANT = "demo_row_rows"  # two rows, sizes, positions

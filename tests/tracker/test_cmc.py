@@ -107,6 +107,7 @@ CAMERA_PATHS = {
 
 @pytest.mark.parametrize("path", list(CAMERA_PATHS), ids=list(CAMERA_PATHS))
 @pytest.mark.parametrize("method", ESTIMATING, ids=ESTIMATING)
+@pytest.mark.slow
 def test_camera_path_every_step_recovered(method: str, path: str, texture: np.ndarray) -> None:
     est = make_estimator(method)
     est.estimate(texture)

@@ -103,6 +103,7 @@ def test_the_same_walk_without_the_image_counts_wrong(default: TrackerConfig) ->
     assert _count(tracker, motions, matched, align=False) != SEEN
 
 
+@pytest.mark.slow
 def test_no_drift_no_harm(default: TrackerConfig) -> None:
     tracker, motions, matched = _walk(default, drift_px=0.0)
     assert _count(tracker, motions, matched, align=True) == SEEN

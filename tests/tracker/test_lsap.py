@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 
 CHECK = """
@@ -23,6 +25,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow
 def test_a_process_run_starts_without_scipy_optimize_and_assigns_with_scipys_function() -> None:
     out = subprocess.run(
         [sys.executable, "-c", CHECK], cwd=REPO, capture_output=True, text=True, timeout=120, check=False

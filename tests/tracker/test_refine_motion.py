@@ -31,6 +31,7 @@ def _drift(config: TrackerConfig, seed: int) -> float:
     return float(np.linalg.norm((coasting[0, :2] + coasting[0, 2:]) / 2 - CENTRES[5]))
 
 
+@pytest.mark.slow
 def test_the_default_preset_does_not_drift_a_remembered_bunch() -> None:
     default = TrackerConfig.preset("default", fps=30.0)
     assert not default.refine_motion
@@ -38,6 +39,7 @@ def test_the_default_preset_does_not_drift_a_remembered_bunch() -> None:
     assert max(drifts) < 15.0  # where it was last seen, up to that detection's own noise
 
 
+@pytest.mark.slow
 def test_the_residual_correction_random_walks_it() -> None:
     refined = replace(TrackerConfig.preset("default", fps=30.0), refine_motion=True)
     drifts = [_drift(refined, seed) for seed in range(6)]

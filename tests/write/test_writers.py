@@ -43,6 +43,7 @@ KINDS = [pytest.param(k, id=k) for k in ("mcap", "ros1", "ros2-mcap", "ros2-db3"
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.slow
 def test_round_trip(tmp_path: Path, kind: str) -> None:
     version = 1 if kind == "ros1" else 2
     store = make_typestore(version)
