@@ -190,3 +190,12 @@ def test_benchmark_commands_parse(command: str) -> None:
     )
     assert run.returncode == 0, f"docs: `{command}`: {run.stderr[-2000:]}"
     assert "usage:" in run.stdout
+
+
+def test_the_files_the_docs_name_exist() -> None:
+    made_by_npm = {"tests/interop/node_modules"}
+    pattern = r"`((?:tests|benchmarks|tracker|agrisort_logs|converters|notebooks|scripts)/[\w./-]*)`"
+    for page in [README, *PAGES]:
+        for path in re.findall(pattern, page.read_text(encoding="utf-8")):
+            if path.rstrip("/") not in made_by_npm:
+                assert (ROOT / path).exists(), f"{page.name}: names {path}, which is not in the repository"
