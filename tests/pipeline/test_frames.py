@@ -10,11 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from recordings import LEFT, RIGHT, RIGHT_OFFSET_NS, two_camera_recording
 
 import agrisort_logs
 from agrisort_logs import AgriSORT, TrackerConfig, process_recording, read_frames
 from agrisort_logs.errors import TopicError, UsageError
 from agrisort_logs.pipeline import ProcessOptions
+from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from converters.recording import sequence_to_recording
 
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -107,3 +109,23 @@ def test_the_readme_example_runs_on_a_recording(recording: Path, tmp_path: Path)
     counted = re.fullmatch(r"(\d+) bunches in (.*)", lines[-1])
     assert counted is not None and int(counted.group(1)) > 0, lines[-1]
     assert (tmp_path / counted.group(2)).is_file()
+
+
+def test_two_cameras_each_get_the_detections_of_their_own_namespace(
+    demo_seq: Path, tmp_path: Path
+) -> None:
+    other = render_demo(tmp_path / "other", DemoSpec(frames=60, width=640, height=360, bunches=20, seed=11))
+    rec = two_camera_recording(tmp_path / "two.mcap", demo_seq, other)
+    expected = {LEFT: _det_txt(demo_seq), RIGHT: _det_txt(other)}
+    assert len(expected[LEFT][0]) != len(expected[RIGHT][0])  # the two rows differ from the first frame
+    frames = list(read_frames(rec, [LEFT, RIGHT], grey=True))
+    by_topic = {t: [f for f in frames if f.topic == t] for t in (LEFT, RIGHT)}
+    n = len(sorted((demo_seq / "img1").iterdir()))
+    for topic, got in by_topic.items():
+        assert [f.index for f in got] == list(range(n)), topic
+        for f in got:
+            want = expected[topic].get(f.index, np.zeros((0, 7)))
+            np.testing.assert_allclose(np.sort(f.scores), np.sort(want[:, 6]), atol=1e-6)
+    assert {f.topic for f in frames[: n // 2]} == {LEFT, RIGHT}  # interleaved as they settle, not one by one
+    offsets = [f.stamp_ns - g.stamp_ns for f, g in zip(by_topic[RIGHT], by_topic[LEFT], strict=True)]
+    assert offsets == [RIGHT_OFFSET_NS] * n
