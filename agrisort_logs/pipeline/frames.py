@@ -28,9 +28,14 @@ from agrisort_logs.detect import (
     valid_detections,
 )
 from agrisort_logs.errors import EncodingError, FrameError, MessageError
-from agrisort_logs.recording import MessageDecoder, decode_image, image_message, open_recording
-from agrisort_logs.recording.images import IMAGE_TYPES
-from agrisort_logs.recording.topics import detection_topics, pick_cameras
+from agrisort_logs.recording import (
+    MessageDecoder,
+    decode_image,
+    detection_topics,
+    image_message,
+    open_recording,
+    pick_cameras,
+)
 from agrisort_logs.rosmsgs import decode_detections, make_typestore
 
 __all__ = ["CameraFrame", "read_frames"]
@@ -127,7 +132,7 @@ def read_frames(
             for i in sources[info.topic].topic_ids:
                 by_detections.setdefault(i, []).append(info.topic)
             for t in rec.topics.values():
-                if t.topic == info.topic and t.msgtype in IMAGE_TYPES:
+                if t.topic == info.topic and t.msgtype == info.msgtype:  # its connections
                     by_image[t.id] = info.topic
         read = dict.fromkeys(sources, 0)
         for msg in rec.messages():
