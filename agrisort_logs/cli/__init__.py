@@ -31,6 +31,7 @@ from agrisort_logs.cli import (
     yieldcmd,
 )
 from agrisort_logs.cli.common import EXIT_CODES_MAIN, USER_ERRORS, Command, Parser, print_error
+from agrisort_logs.stderr import LockedStderrHandler
 
 __all__ = ["Terminated", "build_parser", "main"]
 
@@ -75,7 +76,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         import argcomplete
 
         argcomplete.autocomplete(parser)
-    logging.basicConfig(level=logging.WARNING, format="agrisort-logs: warning: %(message)s")
+    logging.basicConfig(
+        level=logging.WARNING,
+        format="agrisort-logs: warning: %(message)s",
+        handlers=[LockedStderrHandler()],
+    )
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:  # no subcommand: the help, and exit 0 (as --help)
         parser.print_help()

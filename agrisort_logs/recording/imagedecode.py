@@ -21,7 +21,6 @@ import os
 import re
 import struct
 import tempfile
-import threading
 from typing import IO, Any
 
 import cv2
@@ -30,6 +29,7 @@ from numpy.typing import NDArray
 
 from agrisort_logs.errors import EncodingError, FrameError
 from agrisort_logs.recording.images import BAYER_TO_BGR, DEPTH, DecodedFrame, ImageMessage, image_kind
+from agrisort_logs.stderr import STDERR_LOCK
 
 __all__ = ["compressed_size", "decode_encoded", "decode_image", "flush_stderr", "jpeg_size", "reduction_for"]
 
@@ -138,7 +138,7 @@ class _StderrCapture:
     """
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = STDERR_LOCK  # the log handler's too: no warning lands in the capture
         self._sink: IO[bytes] | None = None
         self._pid = 0
         self._read = 0  # bytes of the file already read

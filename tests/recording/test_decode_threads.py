@@ -23,6 +23,7 @@ from corrupt_images import bad_png_crc, png
 from agrisort_logs.errors import FrameError
 from agrisort_logs.pipeline.decode import decode_for_tracking
 from agrisort_logs.recording.images import DecodedFrame, ImageMessage
+from agrisort_logs.stderr import LockedStderrHandler
 
 RUNS = 25
 
@@ -68,9 +69,9 @@ def _decode(data: bytes) -> tuple[DecodedFrame | None, str]:
 
 @pytest.fixture
 def stderr_log() -> Iterator[logging.Logger]:
-    """A logger writing to the real stderr (file descriptor 2), as the command line's does."""
+    """A logger writing to the real stderr (file descriptor 2) with the command line's handler."""
     log = logging.getLogger("agrisort-test-decode-threads")
-    handler = logging.StreamHandler(sys.__stderr__)
+    handler = LockedStderrHandler(sys.__stderr__)
     log.addHandler(handler)
     log.propagate = False
     yield log

@@ -26,6 +26,7 @@ from types import FrameType
 
 from agrisort_logs.batch.executor import EngineSettings, Executor, Finished, TaskFunction, lost_worker
 from agrisort_logs.batch.task import TaskResult, TaskSpec
+from agrisort_logs.stderr import LockedStderrHandler
 
 __all__ = ["LocalExecutor", "create"]
 
@@ -44,7 +45,11 @@ def _init_worker(parent: int) -> None:
         if os.getppid() != parent:  # the driver died before the line above
             os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(level=logging.WARNING, format="agrisort-logs: warning: %(message)s")
+    logging.basicConfig(
+        level=logging.WARNING,
+        format="agrisort-logs: warning: %(message)s",
+        handlers=[LockedStderrHandler()],
+    )
 
 
 def _call(function: TaskFunction, spec: TaskSpec) -> TaskResult:
