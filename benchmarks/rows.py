@@ -31,8 +31,8 @@ import pyarrow.parquet as pq
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from agrisort_logs.demo import render_demo  # noqa: E402
 from agrisort_logs.mot import parse_mot_rows  # noqa: E402
-from agrisort_logs.pipeline.demo import render_demo  # noqa: E402
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording  # noqa: E402
 from benchmarks.tracking import DEFAULT_CACHE, render  # noqa: E402
 from converters.recording import sequence_to_recording  # noqa: E402

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
+from agrisort_logs.demo import DemoSpec, render_demo
 
 # CI runs the property tests on a fixed set of examples (derandomized), so that a submission's CI is
 # reproducible; a local run draws new examples each time and so keeps looking for new failures.

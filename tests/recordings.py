@@ -27,8 +27,8 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.typesys.store import Typestore
 
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.mot import read_detections
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from agrisort_logs.rosmsgs import DETECTIONS_TYPE, encode_detections, make_typestore, message_definition
 from converters.recording import DEFAULT_START_NS, RecordingInfo, sequence_to_recording
 

@@ -39,7 +39,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Render, record, process and score; print the steps, the scores and the yield table (or JSON)."""
-    from agrisort_logs.pipeline import demo
+    from agrisort_logs import demo
     from agrisort_logs.pipeline.process import ProcessOptions
 
     opts = ProcessOptions(config=config_from(args), progress=show_progress(args))

@@ -114,7 +114,7 @@ def test_corrupt_frame_is_skipped_and_named(demo_seq: Path, tmp_path: Path,
 def test_demo_command(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from agrisort_logs.pipeline import demo
+    from agrisort_logs.demo import scene as demo  # render_demo makes its default DemoSpec there
 
     small = demo.DemoSpec(frames=40, width=480, height=270, bunches=8)
     monkeypatch.setattr(demo, "DemoSpec", lambda: small)

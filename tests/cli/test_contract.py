@@ -246,7 +246,7 @@ def test_json_output(
     code: int,
     check: Any,
 ) -> None:
-    from agrisort_logs.pipeline import demo
+    from agrisort_logs.demo import scene as demo  # render_demo makes its default DemoSpec there
 
     small = demo.DemoSpec(frames=40, width=480, height=270, bunches=8)
     monkeypatch.setattr(demo, "DemoSpec", lambda: small)

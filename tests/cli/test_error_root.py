@@ -18,7 +18,7 @@ def test_conversion_error_derives_from_the_one_root() -> None:
 def test_demo_conversion_error_is_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from agrisort_logs.pipeline import demo
+    from agrisort_logs.demo import scene as demo  # render_demo makes its default DemoSpec there
 
     small = demo.DemoSpec(frames=6, width=320, height=180, bunches=4)
     monkeypatch.setattr(demo, "DemoSpec", lambda: small)

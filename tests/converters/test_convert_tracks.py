@@ -14,9 +14,9 @@ import pytest
 from conftest import SHARED
 from videoprobe import probe, top_atoms
 
+from agrisort_logs.demo import run_demo
 from agrisort_logs.evaluate import EvalReport, evaluate
 from agrisort_logs.mot import read_results
-from agrisort_logs.pipeline.demo import run_demo
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.rosmsgs import track_color
 from converters.annotated import annotated_to_mot

@@ -24,7 +24,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.pipeline.process import ProcessOptions, ProcessSummary, process_recording
 from converters.recording import sequence_to_recording
 

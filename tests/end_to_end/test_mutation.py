@@ -45,8 +45,8 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from recordings import OUTPUT_FILES
 
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.errors import AgrisortLogsError
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.recording import open_recording
 from converters.recording import sequence_to_recording

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.mot import read_detections, read_sequence_info
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from tracker import AgriSORT, TrackerConfig
 
 

@@ -14,9 +14,9 @@ from recordings import LEFT, RIGHT, RIGHT_OFFSET_NS, two_camera_recording
 
 import agrisort_logs
 from agrisort_logs import AgriSORT, TrackerConfig, process_recording, read_frames
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.errors import TopicError, UsageError
 from agrisort_logs.pipeline import ProcessOptions
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from converters.recording import sequence_to_recording
 
 README = Path(__file__).resolve().parents[2] / "README.md"

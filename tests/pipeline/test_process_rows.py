@@ -13,8 +13,8 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.cli import main
 from agrisort_logs.count import RowRangesError
+from agrisort_logs.demo.sensors import DEPTH_TOPIC, GNSS_TOPIC, DemoSensors
 from agrisort_logs.errors import TopicError, UsageError
-from agrisort_logs.pipeline.demosensors import DEPTH_TOPIC, GNSS_TOPIC, DemoSensors
 from agrisort_logs.pipeline.process import ProcessOptions, RowOptions, process_recording
 from converters.recording import DEFAULT_START_NS, SideTopic, sequence_to_recording
 

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 from rosbags.typesys.store import Typestore
 
-from agrisort_logs.pipeline.demosensors import GNSS_TOPIC, DemoSensors
+from agrisort_logs.demo.sensors import GNSS_TOPIC, DemoSensors
 from agrisort_logs.pipeline.process import ProcessOptions, RowOptions, process_recording
 from converters.recording import SideTopic, sequence_to_recording
 

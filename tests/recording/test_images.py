@@ -27,8 +27,8 @@ from recordings import (
     write_mcap,
 )
 
+from agrisort_logs.demo import DemoSpec, render_demo
 from agrisort_logs.errors import EncodingError, FrameError
-from agrisort_logs.pipeline.demo import DemoSpec, render_demo
 from agrisort_logs.pipeline.process import ProcessOptions, process_recording
 from agrisort_logs.recording.imagedecode import (
     _StderrCapture,

@@ -2,7 +2,7 @@
 
 The demo's canopy is a plane seen side-on by a camera :data:`CAMERA_DISTANCE_M` away at zoom 1 (zooming
 in is walking closer), with focal length ``FOCAL * width`` pixels; the leaves hang :data:`LEAVES_BEHIND_M`
-behind the bunches. :func:`write_truth` (called by :func:`~agrisort_logs.pipeline.demo.render_demo`) keeps
+behind the bunches. :func:`write_truth` (called by :func:`~agrisort_logs.demo.scene.render_demo`) keeps
 what the sensors need beside the sequence (``truth/``: the camera poses, the berries' mask, every bunch's
 true size); :class:`DemoSensors` turns it into the topics a vineyard robot records and writes the row map.
 """
@@ -22,7 +22,7 @@ from rosbags.typesys.store import Typestore
 from converters.recording import SideTopic
 
 if TYPE_CHECKING:
-    from agrisort_logs.pipeline.demo import DemoSpec
+    from agrisort_logs.demo.spec import DemoSpec
 
 __all__ = [
     "CAMERA_DISTANCE_M",
