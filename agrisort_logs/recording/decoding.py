@@ -104,6 +104,9 @@ class MessageDecoder:
     def decode(self, topic: TopicInfo, data: bytes) -> Any:
         """Deserialise one message of ``topic``.
 
+        A CDR message's arrays (an image's pixels, a compressed image's bytes) are read-only views of
+        ``data``, not copies.
+
         Raises:
             MessageError: No definition for the type, or bytes that do not match it.
         """
@@ -122,7 +125,8 @@ class MessageDecoder:
             if topic.encoding == "ros1":
                 return store.deserialize_ros1(data, typename)
             if topic.encoding in ("cdr", "cdr2"):
-                return store.deserialize_cdr(data, typename)
+                # over a view: the arrays it gives (an image's pixels) are views of ``data``, not copies
+                return store.deserialize_cdr(memoryview(data), typename)
         except Exception as err:  # the generated deserialisers raise struct/index/unicode errors
             raise MessageError(f"topic {topic.topic}: message does not match {typename} ({err})") from err
         raise MessageError(f"topic {topic.topic}: message encoding {topic.encoding!r} is not supported")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TypeVar
@@ -18,6 +17,8 @@ import lz4.frame
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment
+
+from agrisort_logs.checksum import crc32
 
 __all__ = [
     "FOOTER_LEN",
@@ -208,7 +209,7 @@ def decompress_chunk(head: ChunkHead, partial: bool) -> bytes | memoryview:
     if not partial:
         if len(data) != size:
             raise BadRecordError("chunk decompresses to the wrong size")
-        if head.crc != 0 and zlib.crc32(data) != head.crc:
+        if head.crc != 0 and crc32(data) != head.crc:
             raise BadRecordError("chunk CRC mismatch")
     return data
 
@@ -226,6 +227,6 @@ def attachment_record(body: bytes) -> Attachment:
         (crc,) = struct.unpack_from("<I", body, end)
     except struct.error as err:
         raise BadRecordError("damaged attachment record") from err
-    if crc != 0 and zlib.crc32(body[:end]) != crc:
+    if crc != 0 and crc32(body[:end]) != crc:
         raise BadRecordError("attachment CRC mismatch")
     return rec
