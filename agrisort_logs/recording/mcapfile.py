@@ -134,10 +134,12 @@ class McapRecording(Recording):
     ) -> Iterator[RawMessage]:
         """One file's messages in log-time order, on the recording's topic ids."""
         wanted = None if topic_ids is None else {c for c, t in local.items() if t in topic_ids}
-        for log_time, cid, seq, pub, data in f.messages(wanted):
+        # a chunk is copied whole only where its channel ids are the topic ids and its bytes are the messages
+        whole = len(self._files) == 1 and not self.message_compression
+        for log_time, cid, seq, pub, data, chunk in f.messages(wanted):
             if self.message_compression:
                 data = self._decompress(data)
-            yield RawMessage(local[cid], log_time, pub, seq, data)
+            yield RawMessage(local[cid], log_time, pub, seq, data, chunk if whole else None)
 
     def _sync_damage(self) -> None:
         for d in (d for f in self._files for d in f.damage):

@@ -37,15 +37,19 @@ from agrisort_logs.recording.mcaprecords import (
     OP_STATISTICS,
     BadRecordError,
     attachment_record,
+    chunk_record,
     inner_records,
     message_record,
     parse_record,
     plausible_opcode,
 )
 from agrisort_logs.recording.mcapstream import McapStream
-from agrisort_logs.recording.model import Attachment, open_checked
+from agrisort_logs.recording.model import Attachment, RawChunk, open_checked
 
-__all__ = ["McapFileReader"]
+__all__ = ["FileMessage", "McapFileReader"]
+
+FileMessage = tuple[int, int, int, int, bytes, RawChunk | None]
+"""(log_time, channel_id, sequence, publish_time, data, chunk) of one message of a file."""
 
 
 class McapFileReader(McapStream):
@@ -233,13 +237,18 @@ class McapFileReader(McapStream):
             except BadRecordError:
                 continue  # the message pass notes what it cannot read
 
-    def messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
-        """(log_time, channel_id, sequence, publish_time, data) in log-time order."""
+    def messages(self, channel_ids: set[int] | None) -> Iterator[FileMessage]:
+        """(log_time, channel_id, sequence, publish_time, data, chunk) in log-time order.
+
+        ``chunk`` is the :class:`~agrisort_logs.recording.model.RawChunk` the message came from where that
+        chunk can be copied whole (read through the index, whole, nothing but messages that are all
+        yielded); None otherwise.
+        """
         if self.indexed:
             return self._indexed_messages(channel_ids)
-        return self._streamed_messages(channel_ids)
+        return ((t, c, s, p, d, None) for t, c, s, p, d in self._streamed_messages(channel_ids))
 
-    def _indexed_messages(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
+    def _indexed_messages(self, channel_ids: set[int] | None) -> Iterator[FileMessage]:
         pending = sorted(self.chunk_indexes, key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
         if channel_ids is not None:
             pending = [
@@ -247,7 +256,7 @@ class McapFileReader(McapStream):
                 for ci in pending
                 if not ci.message_index_offsets or channel_ids & set(ci.message_index_offsets)
             ]
-        heap: list[tuple[int, int, int, int, int, int, bytes]] = []
+        heap: list[tuple[int, int, int, int, int, int, bytes, RawChunk | None]] = []
         i = 0
         while i < len(pending) or heap:
             while i < len(pending) and (not heap or pending[i].message_start_time <= heap[0][0]):
@@ -261,23 +270,39 @@ class McapFileReader(McapStream):
                     continue
                 self.fh.seek(ci.chunk_start_offset + 9)
                 body = self.fh.read(ci.chunk_length - 9)
-                for k, (opcode, rec) in enumerate(
-                    self._chunk_records(ci.chunk_start_offset, body, partial=False)
-                ):
-                    if opcode != OP_MESSAGE:
-                        continue
-                    try:
-                        channel_id, seq, log_time, pub, data = message_record(rec)
-                    except BadRecordError:
-                        continue
-                    if channel_id not in self.channels or (
-                        channel_ids is not None and channel_id not in channel_ids
-                    ):
-                        continue
-                    heapq.heappush(heap, (log_time, ci.chunk_start_offset, k, channel_id, seq, pub, data))
+                for entry in self._chunk_messages(ci, body, channel_ids):
+                    heapq.heappush(heap, entry)
             if heap:
-                t, _, _, c, s, p, d = heapq.heappop(heap)
-                yield t, c, s, p, d
+                t, _, _, c, s, p, d, chunk = heapq.heappop(heap)
+                yield t, c, s, p, d, chunk
+
+    def _chunk_messages(
+        self, ci: ChunkIndex, body: bytes, channel_ids: set[int] | None
+    ) -> list[tuple[int, int, int, int, int, int, bytes, RawChunk | None]]:
+        """The heap entries of one chunk's messages, each with the chunk where it can be copied whole."""
+        entries: list[tuple[int, int, int, int, int, int, bytes, RawChunk | None]] = []
+        index: dict[int, list[tuple[int, int]]] = {}
+        whole, pos = True, 0
+        for k, (opcode, rec) in enumerate(self._chunk_records(ci.chunk_start_offset, body, partial=False)):
+            at, pos = pos, pos + 9 + len(rec)
+            if opcode != OP_MESSAGE:
+                whole = False
+                continue
+            try:
+                channel_id, seq, log_time, pub, data = message_record(rec)
+            except BadRecordError:
+                whole = False
+                continue
+            if channel_id not in self.channels or (channel_ids is not None and channel_id not in channel_ids):
+                whole = False
+                continue
+            index.setdefault(channel_id, []).append((log_time, at))
+            entries.append((log_time, ci.chunk_start_offset, k, channel_id, seq, pub, data, None))
+        if whole and entries:
+            chunk = _raw_chunk(ci, body, index, len(entries))
+            if chunk is not None:
+                entries = [(*e[:7], chunk) for e in entries]
+        return entries
 
     def _record_at(self, offset: int, opcode: int) -> bytes | None:
         """The body of the record of kind ``opcode`` at ``offset``, or None when none is there whole."""
@@ -318,6 +343,30 @@ class McapFileReader(McapStream):
             self._note(offset, f"damaged metadata record at byte {offset} skipped", False)
             return None
         return str(rec.name), dict(rec.metadata)
+
+
+def _raw_chunk(
+    ci: ChunkIndex, body: bytes, index: dict[int, list[tuple[int, int]]], count: int
+) -> RawChunk | None:
+    """The chunk record ``body`` (read whole, its CRC checked) as a :class:`RawChunk`, or None if odd."""
+    try:
+        head = chunk_record(body, partial=False)
+    except BadRecordError:
+        return None
+    starts = [t for times in index.values() for t, _ in times]
+    if head.start != min(starts) or head.end != max(starts):
+        return None  # a chunk whose header misstates its times is copied message by message
+    return RawChunk(
+        key=ci.chunk_start_offset,
+        body=body,
+        start_time=head.start,
+        end_time=head.end,
+        compression=head.compression,
+        compressed_size=len(head.data),
+        uncompressed_size=head.uncompressed_size,
+        index=index,
+        count=count,
+    )
 
 
 def _stats_fit(stats: Statistics, chunk_indexes: list[ChunkIndex]) -> bool:

@@ -17,6 +17,7 @@ from agrisort_logs.errors import RecordingError
 __all__ = [
     "Attachment",
     "Damage",
+    "RawChunk",
     "RawMessage",
     "Recording",
     "RecordingKind",
@@ -121,6 +122,8 @@ class RawMessage:
         publish_time: Publish time in nanoseconds (the log time where the format has none).
         sequence: MCAP sequence number (0 where the format has none).
         data: The serialised message.
+        chunk: The MCAP chunk it was read from, where that chunk can be copied whole (see
+            :class:`RawChunk`); None elsewhere.
     """
 
     topic_id: int
@@ -128,6 +131,39 @@ class RawMessage:
     publish_time: int
     sequence: int
     data: bytes
+    chunk: RawChunk | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RawChunk:
+    """An MCAP chunk record as the file holds it, for a writer to copy whole instead of message by message.
+
+    A reader gives one (as :attr:`RawMessage.chunk` of each of its messages) only for a chunk that read
+    whole, whose CRC holds and that holds nothing but messages, every one of which it yields as it is, on
+    the channel ids of the file (the recording's topic ids).
+
+    Attributes:
+        key: Tells the chunk from the recording's other chunks (its offset in the file).
+        body: The chunk record's body (everything after its opcode and length), as stored: still compressed.
+        start_time: Its messages' first log time.
+        end_time: Their last log time.
+        compression: ``""``, ``"zstd"`` or ``"lz4"``.
+        compressed_size: Bytes of its (compressed) records.
+        uncompressed_size: Bytes of its records once decompressed.
+        index: Channel id to the (log time, offset in the decompressed records) of its messages, in file
+            order: its message index.
+        count: How many messages it holds.
+    """
+
+    key: int
+    body: bytes | memoryview
+    start_time: int
+    end_time: int
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+    index: dict[int, list[tuple[int, int]]]
+    count: int
 
 
 @dataclass(frozen=True)

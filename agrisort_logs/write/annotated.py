@@ -15,7 +15,6 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from mcap.writer import CompressionType, Writer
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag1 import WriterError as Ros1WriterError
 from rosbags.typesys.store import Typestore
@@ -25,6 +24,7 @@ from agrisort_logs.errors import MessageError, OutputError
 from agrisort_logs.files import temp_beside
 from agrisort_logs.recording.model import Attachment, RawMessage, TopicInfo
 from agrisort_logs.rosmsgs import message_definition
+from agrisort_logs.write.mcapfile import McapFile
 
 __all__ = ["AnnotatedWriter", "BagWriter", "McapWriter", "RecordingWriter"]
 
@@ -94,40 +94,68 @@ class AnnotatedWriter(RecordingWriter):
         """Copy a metadata record (MCAP only)."""
 
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
-
-
 class McapWriter(AnnotatedWriter):
     """An MCAP file (``annotated.mcap``, or a converter's recording).
+
+    With ``whole_chunks``, an input chunk that a reader offers whole (:attr:`RawMessage.chunk`) is written
+    as it was read when its first message is copied, and its other messages are then counted, not written
+    again: the caller must copy every message of such a chunk, as ``process`` does. The input topics then
+    keep their channel ids (which the chunks' messages name), the new topics take ids after them.
 
     Args:
         path: Final path.
         profile: ``ros2`` or ``ros1``.
         compression: Chunk compression, ``zstd``, ``lz4`` or "" (the input's, usually).
         chunk_size: Chunk size in bytes.
+        whole_chunks: Copy whole the input chunks that can be.
     """
 
     def __init__(
-        self, path: Path, profile: str = "ros2", compression: str = "zstd", chunk_size: int = 1 << 20
+        self,
+        path: Path,
+        profile: str = "ros2",
+        compression: str = "zstd",
+        chunk_size: int = 1 << 20,
+        whole_chunks: bool = False,
     ) -> None:
         super().__init__(path)
         self.profile = profile
         self.ros_version = 1 if profile == "ros1" else 2
         self._fh: BinaryIO = self.tmp.open("wb")
-        self._writer = Writer(
-            self._fh, chunk_size=chunk_size, compression=_COMPRESSION.get(compression, CompressionType.ZSTD)
+        self._file = McapFile(
+            self._fh,
+            profile=profile,
+            library=f"agrisort-logs {__version__}",
+            compression=compression if compression in ("", "zstd", "lz4") else "zstd",
+            chunk_size=chunk_size,
         )
-        self._writer.start(profile=profile, library=f"agrisort-logs {__version__}")
+        self._whole_chunks = whole_chunks
         self._schemas: dict[tuple[str, str, bytes], int] = {}
-        self._channels: dict[int, int] = {}
+        self._channels: dict[int, int] = {}  # input topic id -> channel id
+        self._used: set[int] = set()  # channel ids given out
+        self._chunks_left: dict[int, int] = {}  # chunk key -> its messages still to be copied
+        self.whole_chunks_copied = 0
         self._closed = False
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
         key = (name, encoding, data)
         sid = self._schemas.get(key)
         if sid is None:
-            sid = self._schemas[key] = self._writer.register_schema(name=name, encoding=encoding, data=data)
+            sid = self._schemas[key] = len(self._schemas) + 1
+            self._file.add_schema(sid, name, encoding, data)
         return sid
+
+    def _channel(
+        self, wanted: int | None, topic: str, encoding: str, schema_id: int, metadata: dict[str, str]
+    ) -> int:
+        """Register a channel, with the id ``wanted`` where it is free (else the lowest id above all)."""
+        if wanted is None or not 0 <= wanted <= 0xFFFF or wanted in self._used:
+            wanted = max(self._used, default=0) + 1
+            if wanted > 0xFFFF:
+                wanted = min(set(range(0x10000)) - self._used)
+        self._used.add(wanted)
+        self._file.add_channel(wanted, topic, encoding, schema_id, metadata)
+        return wanted
 
     def add_input_topic(self, info: TopicInfo, store: Typestore) -> None:
         """Register an input channel with its schema (one generated from the type store for a db3 topic)."""
@@ -139,20 +167,31 @@ class McapWriter(AnnotatedWriter):
             encoding = "ros1msg" if info.encoding == "ros1" else "ros2msg"
         name = info.schema_name or info.msgtype
         sid = self._schema(name, encoding, data) if name else 0
-        self._channels[info.id] = self._writer.register_channel(
-            topic=info.topic, message_encoding=info.encoding, schema_id=sid, metadata=dict(info.metadata)
+        self._channels[info.id] = self._channel(
+            info.id if self._whole_chunks else None, info.topic, info.encoding, sid, dict(info.metadata)
         )
 
     def copy(self, msg: RawMessage) -> None:
-        """Copy one message with its times and sequence."""
-        self._writer.add_message(
-            channel_id=self._channels[msg.topic_id],
-            log_time=msg.log_time,
-            data=msg.data,
-            publish_time=msg.publish_time,
-            sequence=msg.sequence,
-        )
+        """Copy one message with its times and sequence (with its whole chunk, where that can be)."""
         self.messages += 1
+        chunk = msg.chunk
+        if chunk is not None and self._whole_chunks:
+            left = self._chunks_left.get(chunk.key)
+            if left is not None:  # its chunk is written already
+                if left > 1:
+                    self._chunks_left[chunk.key] = left - 1
+                else:
+                    del self._chunks_left[chunk.key]
+                return
+            if all(self._channels.get(c) == c for c in chunk.index):
+                self._file.add_chunk(chunk)
+                self.whole_chunks_copied += 1
+                if chunk.count > 1:
+                    self._chunks_left[chunk.key] = chunk.count - 1
+                return
+        self._file.add_message(
+            self._channels[msg.topic_id], msg.log_time, msg.publish_time, msg.sequence, msg.data
+        )
 
     def add_output_topic(self, topic: str, msgtype: str, store: Typestore) -> int:
         """Register a new ros2msg/cdr (or ros1msg/ros1) channel."""
@@ -163,35 +202,27 @@ class McapWriter(AnnotatedWriter):
         enc = ("ros1msg", "ros1") if self.ros_version == 1 else ("ros2msg", "cdr")
         name = msgtype.replace("/msg/", "/") if self.ros_version == 1 else msgtype  # ROS 1 spells pkg/Type
         sid = self._schema(name, enc[0], text.encode())
-        return self._writer.register_channel(topic=topic, message_encoding=enc[1], schema_id=sid, metadata={})
+        return self._channel(None, topic, enc[1], sid, {})
 
     def write(self, out_id: int, log_time: int, data: bytes, sequence: int = 0) -> None:
         """Write one message of a new channel (publish time = log time)."""
-        self._writer.add_message(
-            channel_id=out_id, log_time=log_time, data=data, publish_time=log_time, sequence=sequence
-        )
+        self._file.add_message(out_id, log_time, log_time, sequence, data)
         self.messages += 1
 
     def add_attachment(self, att: Attachment) -> None:
         """Copy an attachment."""
-        self._writer.add_attachment(
-            create_time=att.create_time,
-            log_time=att.log_time,
-            name=att.name,
-            media_type=att.media_type,
-            data=att.data,
-        )
+        self._file.add_attachment(att.create_time, att.log_time, att.name, att.media_type, att.data)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Copy a metadata record."""
-        self._writer.add_metadata(name=name, data=data)
+        self._file.add_metadata(name, data)
 
     def _close(self) -> None:
         if self._closed:
             return
         self._closed = True
         try:
-            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._file.finish()
         finally:
             self._fh.close()
 

@@ -138,6 +138,7 @@ def _annotated_writer(rec: Recording, out_dir: Path) -> AnnotatedWriter:
         out_dir / "annotated.mcap",
         profile=profile,
         compression="zstd" if compression is None else compression,
+        whole_chunks=True,  # every message is copied (process_recording's loop)
     )
 
 
