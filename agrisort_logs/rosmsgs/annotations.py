@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from rosbags.typesys.store import Typestore
 
+from agrisort_logs.errors import MessageError
 from agrisort_logs.rosmsgs.building import as_boxes, as_vector, new_message, serialize, time_message
+from agrisort_logs.rosmsgs.cdrwrite import annotations_cdr, fits
 from agrisort_logs.rosmsgs.definitions import ANNOTATIONS_TYPE, check_version
 
 __all__ = ["POINTS_LINE_LOOP", "TRACK_PALETTE", "encode_annotations", "track_color"]
@@ -96,6 +99,8 @@ def encode_annotations(
     coast_arr = as_vector(coasting, n, "coasting", np.bool_)
     as_vector(scores, n, "scores", np.float64)
 
+    if ros_version == 2 and fits(store, ANNOTATIONS_TYPE):
+        return _annotations_cdr(stamp_ns, arr, id_arr, coast_arr)
     # one frame's annotations share their stamp, and tracks of one colour their colour messages
     stamp = time_message(store, stamp_ns)
     colours: dict[tuple[tuple[float, float, float], float], Any] = {}
@@ -145,3 +150,29 @@ def encode_annotations(
         )
     message = new_message(store, ANNOTATIONS_TYPE, circles=[], points=points, texts=labels)
     return serialize(store, message, ANNOTATIONS_TYPE, ros_version)
+
+
+def _annotations_cdr(
+    stamp_ns: int, boxes: NDArray[np.float64], ids: NDArray[np.int64], coasting: NDArray[np.bool_]
+) -> bytes:
+    """The same message as the rosbags path of :func:`encode_annotations` writes, packed directly."""
+    stamp_ns = int(stamp_ns)
+    if stamp_ns < 0:
+        raise MessageError(f"negative timestamp {stamp_ns} ns")
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    tracks = []
+    for box, track_id, is_coasting in zip(boxes.tolist(), ids.tolist(), coasting.tolist(), strict=True):
+        r, g, b = track_color(track_id)
+        if is_coasting:
+            outline = (r, g, b, _OUTLINE_ALPHA_COASTING)
+            fill, thickness = (r, g, b, 0.0), _THICKNESS_COASTING
+            text, background = f"#{track_id} (coasting)", (r, g, b, _BACKGROUND_ALPHA_COASTING)
+        else:
+            outline = (r, g, b, _OUTLINE_ALPHA_ACTIVE)
+            fill, thickness = (r, g, b, _FILL_ALPHA_ACTIVE), _THICKNESS_ACTIVE
+            text, background = f"#{track_id}", (r, g, b, _BACKGROUND_ALPHA_ACTIVE)
+        tracks.append((tuple(box), text, outline, fill, thickness, background))
+    try:
+        return annotations_cdr(sec, nanosec, tracks, _TEXT_RGBA, _FONT_SIZE, POINTS_LINE_LOOP)
+    except struct.error as err:  # a stamp past 2038 (int32 seconds), as rosbags' serialiser refuses it
+        raise MessageError(f"cannot serialise {ANNOTATIONS_TYPE}: {err}") from err

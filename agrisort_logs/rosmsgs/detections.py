@@ -8,6 +8,7 @@ ROS 2 Foxy/Galactic (2.x/3.x) layouts, by duck typing.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,6 +19,7 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import MessageError
 from agrisort_logs.rosmsgs.building import as_boxes, as_vector, new_message, serialize, time_message
+from agrisort_logs.rosmsgs.cdrwrite import detections_cdr, fits
 from agrisort_logs.rosmsgs.definitions import DETECTIONS_TYPE, check_version
 from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 
@@ -109,6 +111,18 @@ def encode_detections(
         raise MessageError(f"class_ids has {len(classes)} entries for {n} boxes")
     detections: list[Any] = []
     centred = xyxy_to_cxcywh(arr).tolist()
+    if ros_version == 2 and fits(store, DETECTIONS_TYPE):
+        stamp_ns = int(stamp_ns)
+        if stamp_ns < 0:
+            raise MessageError(f"negative timestamp {stamp_ns} ns")
+        try:
+            return detections_cdr(
+                *divmod(stamp_ns, 1_000_000_000),
+                frame_id,
+                list(zip(centred, score_arr.tolist(), track_ids, classes, strict=True)),
+            )
+        except (struct.error, UnicodeEncodeError) as err:  # as rosbags' serialiser refuses them
+            raise MessageError(f"cannot serialise {DETECTIONS_TYPE}: {err}") from err
     rows = zip(centred, score_arr.tolist(), track_ids, classes, strict=True)
     # what every detection of one message has alike is built once and shared (the same bytes)
     header = _header(store, ros_version, stamp_ns, frame_id)
