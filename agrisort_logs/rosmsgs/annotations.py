@@ -68,6 +68,8 @@ def encode_annotations(
     ids: NDArray[Any],
     coasting: NDArray[Any],
     scores: NDArray[Any],
+    *,
+    direct: bool | None = None,
 ) -> bytes:
     """Serialise one frame's tracks as a ``foxglove_msgs/msg/ImageAnnotations``.
 
@@ -85,6 +87,9 @@ def encode_annotations(
         ids: ``(N,)`` integer track ids.
         coasting: ``(N,)`` booleans, true for tracks not matched in this frame.
         scores: ``(N,)`` track scores (not drawn; validated for length so callers pass aligned arrays).
+        direct: Whether ``store`` holds the layout that :mod:`~agrisort_logs.rosmsgs.cdrwrite` packs
+            directly (its :func:`~agrisort_logs.rosmsgs.cdrwrite.fits`, which a caller writing many frames
+            asks once); None: ask here.
 
     Returns:
         The serialised message.
@@ -99,7 +104,7 @@ def encode_annotations(
     coast_arr = as_vector(coasting, n, "coasting", np.bool_)
     as_vector(scores, n, "scores", np.float64)
 
-    if ros_version == 2 and fits(store, ANNOTATIONS_TYPE):
+    if ros_version == 2 and (fits(store, ANNOTATIONS_TYPE) if direct is None else direct):
         return _annotations_cdr(stamp_ns, arr, id_arr, coast_arr)
     # one frame's annotations share their stamp, and tracks of one colour their colour messages
     stamp = time_message(store, stamp_ns)

@@ -69,6 +69,8 @@ def encode_detections(
     ids: list[str] | None = None,
     class_id: str = "grape",
     class_ids: list[str] | None = None,
+    *,
+    direct: bool | None = None,
 ) -> bytes:
     """Serialise boxes as a ``vision_msgs/msg/Detection2DArray``.
 
@@ -91,6 +93,9 @@ def encode_detections(
         ids: ``N`` track ids as strings, or ``None`` for empty ids.
         class_id: Class of every detection.
         class_ids: ``N`` classes, one per detection, instead (a model's).
+        direct: Whether ``store`` holds the layout that :mod:`~agrisort_logs.rosmsgs.cdrwrite` packs
+            directly (its :func:`~agrisort_logs.rosmsgs.cdrwrite.fits`, which a caller writing many frames
+            asks once); None: ask here.
 
     Returns:
         The serialised message.
@@ -111,7 +116,7 @@ def encode_detections(
         raise MessageError(f"class_ids has {len(classes)} entries for {n} boxes")
     detections: list[Any] = []
     centred = xyxy_to_cxcywh(arr).tolist()
-    if ros_version == 2 and fits(store, DETECTIONS_TYPE):
+    if ros_version == 2 and (fits(store, DETECTIONS_TYPE) if direct is None else direct):
         stamp_ns = int(stamp_ns)
         if stamp_ns < 0:
             raise MessageError(f"negative timestamp {stamp_ns} ns")

@@ -31,6 +31,7 @@ from agrisort_logs.rosmsgs import (
     encode_detections,
     encode_track_count,
 )
+from agrisort_logs.rosmsgs.cdrwrite import fits
 from agrisort_logs.write.annotated import AnnotatedWriter, BagWriter, McapWriter
 from agrisort_logs.write.foxglove import LAYOUT_FILE, write_foxglove_layout
 from agrisort_logs.write.tables import TrackTables
@@ -161,6 +162,8 @@ class RunOutputs:
         self.store = store
         self.saves_detections = False
         self.cameras: list[CameraTopics] = []
+        # whether the store's output types are the layouts packed directly, asked once for the whole run
+        self._direct = fits(store, ANNOTATIONS_TYPE) and fits(store, DETECTIONS_TYPE)
         _check_replaceable(out_dir)
         try:
             out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -236,7 +239,14 @@ class RunOutputs:
             cam.annotations_id,
             log_time,
             encode_annotations(
-                self.store, version, stamp_ns, tracks.boxes, ids, tracks.coasting, tracks.scores
+                self.store,
+                version,
+                stamp_ns,
+                tracks.boxes,
+                ids,
+                tracks.coasting,
+                tracks.scores,
+                direct=self._direct,
             ),
         )
         self.writer.write(
@@ -249,7 +259,8 @@ class RunOutputs:
                 frame_id,
                 tracks.boxes,
                 np.where(tracks.coasting, 0.0, tracks.scores),
-                ids=[str(int(i)) for i in ids],
+                ids=[str(i) for i in np.asarray(ids, np.int64).tolist()],
+                direct=self._direct,
             ),
         )
         self.writer.write(cam.track_count_id, log_time, encode_track_count(self.store, version, len(tracks)))
@@ -269,6 +280,7 @@ class RunOutputs:
                 detections.boxes,
                 detections.scores,
                 class_ids=list(detections.class_ids) or None,
+                direct=self._direct,
             ),
         )
 
