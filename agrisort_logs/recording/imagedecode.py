@@ -266,6 +266,14 @@ def decode_encoded(data: bytes, flag: int) -> NDArray[np.uint8]:
     return np.asarray(out, np.uint8)
 
 
+_TO_GREY = {
+    "rgb8": cv2.COLOR_RGB2GRAY,
+    "bgr8": cv2.COLOR_BGR2GRAY,
+    "rgba8": cv2.COLOR_RGBA2GRAY,
+    "bgra8": cv2.COLOR_BGRA2GRAY,
+}
+
+
 def _decode_raw(img: ImageMessage, grey: bool) -> DecodedFrame:
     enc = img.encoding.lower()
     w, h = img.width, img.height
@@ -286,6 +294,10 @@ def _decode_raw(img: ImageMessage, grey: bool) -> DecodedFrame:
     data = img.data if isinstance(img.data, np.ndarray) else np.frombuffer(img.data, np.uint8)
     if w <= 0 or h <= 0 or step < row or data.size < step * (h - 1) + row:
         raise FrameError(f"image data ({data.size} bytes) does not fit {w}x{h} {enc} with step {step}")
+    if grey and ch in (3, 4) and enc in _TO_GREY:
+        # straight from the message's bytes (rows padded to ``step`` or not): no full-size colour copy
+        pixels = np.lib.stride_tricks.as_strided(data, shape=(h, w, ch), strides=(step, ch, 1))
+        return DecodedFrame(np.asarray(cv2.cvtColor(pixels, _TO_GREY[enc]), np.uint8), w, h)
     rows = np.lib.stride_tricks.as_strided(data, shape=(h, row), strides=(step, 1))
     if bpc == 2:
         px = rows.view(">u2" if img.bigendian else "<u2").reshape(h, w)
@@ -297,12 +309,7 @@ def _decode_raw(img: ImageMessage, grey: bool) -> DecodedFrame:
     elif ch == 2:
         code = cv2.COLOR_YUV2BGR_UYVY if enc in ("yuv422", "uyvy") else cv2.COLOR_YUV2BGR_YUY2
         out = np.asarray(cv2.cvtColor(out, code), np.uint8)
-    elif ch == 3 or ch == 4:
-        if grey:
-            code = {"rgb8": cv2.COLOR_RGB2GRAY, "bgr8": cv2.COLOR_BGR2GRAY, "rgba8": cv2.COLOR_RGBA2GRAY}.get(
-                enc, cv2.COLOR_BGRA2GRAY
-            )
-            return DecodedFrame(np.asarray(cv2.cvtColor(out, code), np.uint8), w, h)
+    elif ch == 3 or ch == 4:  # in colour (grey was taken above)
         code2 = {"rgb8": cv2.COLOR_RGB2BGR, "rgba8": cv2.COLOR_RGBA2BGR, "bgra8": cv2.COLOR_BGRA2BGR}.get(enc)
         if code2 is not None:
             out = np.asarray(cv2.cvtColor(out, code2), np.uint8)

@@ -8,6 +8,7 @@ import os
 import struct
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -108,6 +109,21 @@ def test_raw_decode_honours_step(encoding: str, make, want_bgr, pad: int) -> Non
     frame = decode_image(_raw(make(), encoding, pad), grey=False)
     assert (frame.width, frame.height) == (64, 48)
     assert np.array_equal(frame.image, want_bgr())
+
+
+@pytest.mark.parametrize("pad", [0, 7, 64], ids=lambda p: f"pad{p}")
+@pytest.mark.parametrize("encoding", ["bgr8", "rgb8", "bgra8", "rgba8"])
+def test_raw_grey_straight_from_the_buffer(encoding: str, pad: int) -> None:
+    """Grey from the message's bytes (a strided view, no colour copy) is grey from a contiguous copy."""
+    rng = np.random.default_rng(3)
+    px = rng.integers(0, 256, (48, 64, 4 if encoding.endswith("a8") else 3), dtype=np.uint8)
+    code = {"bgr8": cv2.COLOR_BGR2GRAY, "rgb8": cv2.COLOR_RGB2GRAY}.get(
+        encoding, cv2.COLOR_BGRA2GRAY if encoding == "bgra8" else cv2.COLOR_RGBA2GRAY
+    )
+    msg = _raw(px, encoding, pad)
+    frame = decode_image(replace(msg, data=np.frombuffer(msg.data, np.uint8)), grey=True)
+    assert (frame.width, frame.height) == (64, 48) and frame.image.dtype == np.uint8
+    assert np.array_equal(frame.image, cv2.cvtColor(px, code))
 
 
 def test_raw_mono16_big_endian() -> None:
