@@ -28,7 +28,7 @@ from agrisort_logs.pipeline.detecting import ModelStage, open_model
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
 from agrisort_logs.recording.images import DecodedFrame, image_message
-from agrisort_logs.rosmsgs import decode_detections, make_typestore
+from agrisort_logs.rosmsgs import make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
 from tracker import TrackerConfig
 
@@ -188,9 +188,10 @@ class _Run:
         cam = self.cams.by_image.get(msg.topic_id)
         t0 = time.perf_counter()
         try:
-            obj = self.decoder.decode(info, msg.data)
             if cam is not None:
-                img = image_message(info.msgtype, obj, encoding=info.encoding)
+                img = image_message(info.msgtype, self.decoder.decode(info, msg.data), encoding=info.encoding)
+            else:
+                d = self.decoder.detections(info, msg.data)
         except (MessageError, FrameError) as err:
             self.timings["deserialise"] += time.perf_counter() - t0
             if cam is not None:
@@ -203,11 +204,6 @@ class _Run:
         if cam is not None:
             cam.on_image(msg, img)
             queue.submit(cam, cam.source.ready(final=False))
-            return
-        try:
-            d = decode_detections(obj)
-        except MessageError as err:
-            log.warning("%s: a detections message on %s skipped: %s", self.rec.path, info.topic, err)
             return
         for c in self.cams.by_detections[msg.topic_id]:
             c.source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids), msg.log_time)

@@ -11,12 +11,16 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import MessageError
 from agrisort_logs.recording.model import TopicInfo
+from agrisort_logs.rosmsgs.cdrread import read_detections
+from agrisort_logs.rosmsgs.cdrwrite import fits
 from agrisort_logs.rosmsgs.definitions import (
+    DETECTIONS_TYPE,
     FOXGLOVE_MSGS_ROS1,
     FOXGLOVE_MSGS_ROS2,
     VISION_MSGS_ROS1,
     VISION_MSGS_ROS2,
 )
+from agrisort_logs.rosmsgs.detections import DetectionsMessage, decode_detections
 
 __all__ = ["MessageDecoder"]
 
@@ -53,6 +57,7 @@ class MessageDecoder:
         self.store: Typestore = store if store is not None else get_typestore(base)
         self._carried = {name for defs in self._packages() for name in defs}
         self._ready: dict[int, tuple[Typestore, str]] = {}
+        self._direct: dict[int, bool] = {}  # topic id -> its detections are read straight from CDR
 
     def _packages(self) -> tuple[Mapping[str, str], Mapping[str, str]]:
         if self.ros_version == 1:
@@ -101,6 +106,36 @@ class MessageDecoder:
             raise MessageError(f"topic {topic.topic}: no message definition for {msgtype}")
         return store, msgtype
 
+    def detections(self, topic: TopicInfo, data: bytes) -> DetectionsMessage:
+        """Read one ``Detection2DArray`` message of ``topic`` (as :meth:`decode`, then ``decode_detections``).
+
+        A little-endian CDR message of the vision_msgs 4.x layout is read straight from its bytes
+        (:func:`~agrisort_logs.rosmsgs.cdrread.read_detections`); anything else, and anything that reader
+        does not take, goes through rosbags as before.
+
+        Raises:
+            MessageError: No definition for the type, bytes that do not match it, or not a
+                Detection2DArray.
+        """
+        direct = self._direct.get(topic.id)
+        if direct is None:
+            store, typename = self._prepared(topic)
+            direct = self._direct[topic.id] = topic.encoding == "cdr" and (
+                typename == DETECTIONS_TYPE and fits(store, typename)
+            )
+        if direct:
+            fast = read_detections(data, self._prepared(topic)[0].max_sequence_length)
+            if fast is not None:
+                return fast
+        return decode_detections(self.decode(topic, data))
+
+    def _prepared(self, topic: TopicInfo) -> tuple[Typestore, str]:
+        """The store and type name that ``topic`` is read with (found on its first message)."""
+        ready = self._ready.get(topic.id)
+        if ready is None:
+            ready = self._ready[topic.id] = self._prepare(topic)
+        return ready
+
     def decode(self, topic: TopicInfo, data: bytes) -> Any:
         """Deserialise one message of ``topic``.
 
@@ -117,10 +152,7 @@ class MessageDecoder:
                 return json.loads(data)
             except (ValueError, UnicodeDecodeError) as err:
                 raise MessageError(f"topic {topic.topic}: message is not valid JSON ({err})") from err
-        ready = self._ready.get(topic.id)
-        if ready is None:
-            ready = self._ready[topic.id] = self._prepare(topic)
-        store, typename = ready
+        store, typename = self._prepared(topic)
         try:
             if topic.encoding == "ros1":
                 return store.deserialize_ros1(data, typename)

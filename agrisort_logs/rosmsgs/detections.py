@@ -23,7 +23,7 @@ from agrisort_logs.rosmsgs.cdrwrite import detections_cdr, fits
 from agrisort_logs.rosmsgs.definitions import DETECTIONS_TYPE, check_version
 from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 
-__all__ = ["DetectionsMessage", "decode_detections", "encode_detections"]
+__all__ = ["DetectionsMessage", "best_of", "decode_detections", "encode_detections"]
 
 
 def _header(store: Typestore, ros_version: int, stamp_ns: int, frame_id: str) -> Any:
@@ -212,18 +212,25 @@ def _stamp_ns(header: object) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
-def _best_result(results: Sequence[object]) -> tuple[str, float]:
+def best_of(candidates: Sequence[tuple[str, float]]) -> tuple[str, float]:
+    """The (class, score) of the best-scoring hypothesis (the first of equals); ``("", 1.0)`` for none."""
     best: tuple[str, float] | None = None
+    for candidate in candidates:
+        if best is None or candidate[1] > best[1]:
+            best = candidate
+    return best if best is not None else ("", 1.0)
+
+
+def _best_result(results: Sequence[object]) -> tuple[str, float]:
+    candidates = []
     for result in results:
         hypothesis = getattr(result, "hypothesis", None)
         if hypothesis is not None:  # vision_msgs 3.x / 4.x
             class_id, score = hypothesis.class_id, hypothesis.score
         else:  # ROS 1 (int64 id) and ROS 2 2.x (string id)
             class_id, score = result.id, result.score  # type: ignore[attr-defined]
-        candidate = (str(class_id), float(score))
-        if best is None or candidate[1] > best[1]:
-            best = candidate
-    return best if best is not None else ("", 1.0)
+        candidates.append((str(class_id), float(score)))
+    return best_of(candidates)
 
 
 def _center(bbox: object) -> tuple[float, float]:
