@@ -1,10 +1,12 @@
 """Recording writers: input topics copied byte for byte, new topics added, the file whole or not at all.
 
-``annotated.mcap`` (MCAP and ROS 2 inputs) is written with ``mcap``'s writer in the input's profile (ros2,
-or ros1 for a ROS 1 MCAP), every channel cdr/ros2msg (or ros1/ros1msg), so that rosbags, ROS 2 tools and
-Foxglove read it. ``annotated.bag`` (ROS 1 inputs) is written with ``rosbags``' ROS 1 writer. The converters
-write their recordings with the same classes (and :class:`Rosbag2Writer` for ROS 2 bag folders). Every
-writer writes under a temporary name and renames it in :meth:`RecordingWriter.commit`.
+``annotated.mcap`` (MCAP and ROS 2 inputs) is written by :class:`~agrisort_logs.write.mcapfile.McapFile`
+(the layout of ``mcap``'s own writer, its record classes) in the input's profile (ros2, or ros1 for a ROS 1
+MCAP), every channel cdr/ros2msg (or ros1/ros1msg), so that rosbags, ROS 2 tools and Foxglove read it;
+``process`` copies the input's chunks that nothing changes whole, as read. ``annotated.bag`` (ROS 1
+inputs) is written with ``rosbags``' ROS 1 writer. The converters write their recordings with the same
+classes (and :class:`Rosbag2Writer` for ROS 2 bag folders). Every writer writes under a temporary name and
+renames it in :meth:`RecordingWriter.commit`.
 """
 
 from __future__ import annotations
