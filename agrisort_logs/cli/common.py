@@ -51,7 +51,7 @@ EXIT_CODES_INPUTS = (
 """The ``--help`` epilog of a command that goes on past a failed input (process, batch, track)."""
 EXIT_CODES_MAIN = (
     "exit codes: 0 done (and agrisort-logs alone, which prints this help), 1 some inputs failed (process, "
-    f"batch, track: the others were done), {_STOPPED}. Tab completion: "
+    f'batch, track: the others were done), {_STOPPED}. Tab completion: '
     'eval "$(agrisort-logs completion bash)" (or zsh; fish: '
     "agrisort-logs completion fish | source)."
 )
@@ -85,9 +85,8 @@ class HelpFormatter(argparse.HelpFormatter):
                 paragraphs.append("\n".join(indent + line for line in lines))
             else:
                 paragraphs.append(
-                    textwrap.fill(
-                        " ".join(paragraph.split()), width, initial_indent=indent, subsequent_indent=indent
-                    )
+                    textwrap.fill(" ".join(paragraph.split()), width, initial_indent=indent,
+                                  subsequent_indent=indent)
                 )
         return "\n\n".join(paragraphs)
 
