@@ -8,6 +8,7 @@ ROS 2 Foxy/Galactic (2.x/3.x) layouts, by duck typing.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,10 +19,11 @@ from rosbags.typesys.store import Typestore
 
 from agrisort_logs.errors import MessageError
 from agrisort_logs.rosmsgs.building import as_boxes, as_vector, new_message, serialize, time_message
+from agrisort_logs.rosmsgs.cdrwrite import detections_cdr, fits
 from agrisort_logs.rosmsgs.definitions import DETECTIONS_TYPE, check_version
 from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 
-__all__ = ["DetectionsMessage", "decode_detections", "encode_detections"]
+__all__ = ["DetectionsMessage", "best_of", "decode_detections", "encode_detections"]
 
 
 def _header(store: Typestore, ros_version: int, stamp_ns: int, frame_id: str) -> Any:
@@ -67,6 +69,8 @@ def encode_detections(
     ids: list[str] | None = None,
     class_id: str = "grape",
     class_ids: list[str] | None = None,
+    *,
+    direct: bool | None = None,
 ) -> bytes:
     """Serialise boxes as a ``vision_msgs/msg/Detection2DArray``.
 
@@ -89,6 +93,9 @@ def encode_detections(
         ids: ``N`` track ids as strings, or ``None`` for empty ids.
         class_id: Class of every detection.
         class_ids: ``N`` classes, one per detection, instead (a model's).
+        direct: Whether ``store`` holds the layout that :mod:`~agrisort_logs.rosmsgs.cdrwrite` packs
+            directly (its :func:`~agrisort_logs.rosmsgs.cdrwrite.fits`, which a caller writing many frames
+            asks once); None: ask here.
 
     Returns:
         The serialised message.
@@ -109,6 +116,18 @@ def encode_detections(
         raise MessageError(f"class_ids has {len(classes)} entries for {n} boxes")
     detections: list[Any] = []
     centred = xyxy_to_cxcywh(arr).tolist()
+    if ros_version == 2 and (fits(store, DETECTIONS_TYPE) if direct is None else direct):
+        stamp_ns = int(stamp_ns)
+        if stamp_ns < 0:
+            raise MessageError(f"negative timestamp {stamp_ns} ns")
+        try:
+            return detections_cdr(
+                *divmod(stamp_ns, 1_000_000_000),
+                frame_id,
+                list(zip(centred, score_arr.tolist(), track_ids, classes, strict=True)),
+            )
+        except (struct.error, UnicodeEncodeError) as err:  # as rosbags' serialiser refuses them
+            raise MessageError(f"cannot serialise {DETECTIONS_TYPE}: {err}") from err
     rows = zip(centred, score_arr.tolist(), track_ids, classes, strict=True)
     # what every detection of one message has alike is built once and shared (the same bytes)
     header = _header(store, ros_version, stamp_ns, frame_id)
@@ -193,18 +212,25 @@ def _stamp_ns(header: object) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
-def _best_result(results: Sequence[object]) -> tuple[str, float]:
+def best_of(candidates: Sequence[tuple[str, float]]) -> tuple[str, float]:
+    """The (class, score) of the best-scoring hypothesis (the first of equals); ``("", 1.0)`` for none."""
     best: tuple[str, float] | None = None
+    for candidate in candidates:
+        if best is None or candidate[1] > best[1]:
+            best = candidate
+    return best if best is not None else ("", 1.0)
+
+
+def _best_result(results: Sequence[object]) -> tuple[str, float]:
+    candidates = []
     for result in results:
         hypothesis = getattr(result, "hypothesis", None)
         if hypothesis is not None:  # vision_msgs 3.x / 4.x
             class_id, score = hypothesis.class_id, hypothesis.score
         else:  # ROS 1 (int64 id) and ROS 2 2.x (string id)
             class_id, score = result.id, result.score  # type: ignore[attr-defined]
-        candidate = (str(class_id), float(score))
-        if best is None or candidate[1] > best[1]:
-            best = candidate
-    return best if best is not None else ("", 1.0)
+        candidates.append((str(class_id), float(score)))
+    return best_of(candidates)
 
 
 def _center(bbox: object) -> tuple[float, float]:
