@@ -293,8 +293,8 @@ def _locked(
     local = opts.engine == "local" or opts.engine_settings.address is None
     for spec in todo:
         _clean(spec, local)
-    report.write()
     try:
+        report.write()  # inside: a signal during this first write still ends with batch.json interrupted
         if todo:
             _run(executor, opts, todo, report, Progress(len(items), len(plan.skipped), opts.progress))
         _recheck(plan, report)

@@ -142,3 +142,26 @@ def test_process_keeps_the_outputs_of_another_recording_of_the_same_name(
     assert _process(str(tmp_path / "B" / "rec.mcap"), "--out", str(out), "--replace") == 0
     summary = json.loads((out / "rec" / "summary.json").read_text())
     assert Path(summary["recording"]).resolve() == (tmp_path / "B" / "rec.mcap").resolve()
+
+
+def test_a_signal_during_the_first_batch_json_write_still_leaves_it_interrupted(
+    recs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from agrisort_logs.batch.report import BatchReport
+
+    out = tmp_path / "out"
+    real_write = BatchReport.write
+    calls = []
+
+    def interrupted_first(self: BatchReport) -> None:
+        calls.append(self.state)
+        if len(calls) == 1:  # the signal lands while the first batch.json is being written
+            raise KeyboardInterrupt
+        real_write(self)
+
+    monkeypatch.setattr(BatchReport, "write", interrupted_first)
+    item = BatchItem(recording_of(recs, "c"))
+    with pytest.raises(KeyboardInterrupt):
+        run_batch([item], ProcessOptions(), BatchOptions(out, engine_settings=EngineSettings(workers=1)))
+    assert batch_json(out)["state"] == "interrupted"
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]

@@ -178,7 +178,8 @@ def test_a_signal_to_the_whole_process_group_stops_the_batch_cleanly(
         start_new_session=True,
     )
     try:
-        wait_for(lambda: list(out.glob(".*.tmp")), 240, "a recording being processed")
+        # a recording's staging folder (not the temporary file of a batch.json being written)
+        wait_for(lambda: [p for p in out.glob(".*.tmp") if p.is_dir()], 240, "a recording being processed")
         os.killpg(proc.pid, signum)
         _, err = proc.communicate(timeout=120)
     finally:
