@@ -263,7 +263,10 @@ def test_sigterm_stops_the_workers_and_drops_their_partial_outputs(recs: Path, t
     cmd = [*cli_command(tmp_path), "batch", str(recs), "--out", str(out), "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        wait_for(lambda: installed(out) and list(out.glob(".*.tmp")), what="a finished and a running one")
+        wait_for(  # a staging folder: not the temporary file of a batch.json being written
+            lambda: installed(out) and [p for p in out.glob(".*.tmp") if p.is_dir()],
+            what="a finished and a running one",
+        )
         workers = _children(proc.pid)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
