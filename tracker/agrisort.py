@@ -11,7 +11,7 @@ from tracker.boxes import cxcywh_to_xyxy, xyxy_to_cxcywh
 from tracker.cmc import CameraMotion, MotionEstimator, make_estimator
 from tracker.config import TrackerConfig
 from tracker.errors import InputError
-from tracker.inputs import Detections, frame_input
+from tracker.inputs import FrameInput, frame_input
 from tracker.kalman import BoxKalmanFilter
 from tracker.loops import Closure, LoopCloser
 from tracker.registration import Registration
@@ -202,7 +202,7 @@ class AgriSORT(Registration, Tracker):
             self._close_loop(force=False)
         return frame_index, dt, cam, source
 
-    def _associate(self, detections: Detections) -> tuple[IntArray, BoolArray]:
+    def _associate(self, detections: FrameInput) -> tuple[IntArray, BoolArray]:
         """Match the predicted tracks to the detections, pass by pass.
 
         The first pass matches the active tracks to the (high-score) detections; then, as the
@@ -250,7 +250,7 @@ class AgriSORT(Registration, Tracker):
             )
         return match_det, det_free
 
-    def _apply_matches(self, match_det: IntArray, dets: Detections, dt: float) -> NDArray[np.int64]:
+    def _apply_matches(self, match_det: IntArray, dets: FrameInput, dt: float) -> NDArray[np.int64]:
         """Correct the matched tracks with their detections and count hits and misses.
 
         Returns:
@@ -271,7 +271,7 @@ class AgriSORT(Registration, Tracker):
         return np.where(match_det >= 0, det_idx[np.maximum(match_det, 0)] if len(det_idx) else -1, -1)
 
     def _spawn(
-        self, det_free: BoolArray, dets: Detections, track_det: NDArray[np.int64], dt: float
+        self, det_free: BoolArray, dets: FrameInput, track_det: NDArray[np.int64], dt: float
     ) -> NDArray[np.int64]:
         """Start a tentative track at every detection left unmatched.
 

@@ -10,11 +10,11 @@ from numpy.typing import NDArray
 from tracker.cmc import check_frame
 from tracker.errors import InputError
 
-__all__ = ["Detections", "frame_input"]
+__all__ = ["FrameInput", "frame_input"]
 
 
 @dataclass(frozen=True)
-class Detections:
+class FrameInput:
     """The detections of one frame that take part in association."""
 
     index: NDArray[np.intp]  # (K,) their indices in the input
@@ -29,7 +29,7 @@ def frame_input(
     image_size: tuple[int, int] | None,
     size: tuple[int, int] | None,
     min_score: float,
-) -> tuple[Detections, float, tuple[int, int] | None]:
+) -> tuple[FrameInput, float, tuple[int, int] | None]:
     """Validate one frame's input and keep the usable detections.
 
     Args:
@@ -71,4 +71,4 @@ def frame_input(
             scale = frame.shape[1] / size[0]
     valid = (det_scores >= min_score) & np.all(det_boxes[:, 2:] > det_boxes[:, :2], axis=1)
     det_idx = valid.nonzero()[0]
-    return Detections(det_idx, det_boxes[det_idx], det_scores[det_idx]), scale, size
+    return FrameInput(det_idx, det_boxes[det_idx], det_scores[det_idx]), scale, size

@@ -23,7 +23,7 @@ from agrisort_logs.write.outputs import CameraTopics
 from agrisort_logs.write.summary import CameraSummary
 from tracker import AgriSORT, Alignment, RowFrame, StitchResult, TrackerConfig, Tracks
 
-__all__ = ["Camera", "Cameras"]
+__all__ = ["CameraRun", "Cameras"]
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +32,7 @@ _WARNED_FRAMES = 5  # skipped frames of one camera named on stderr; the rest are
 """Tracker frames whose (frame index, stamp) are kept for backfilled boxes."""
 
 
-class Camera:
+class CameraRun:
     """One image topic's state through a run.
 
     Args:
@@ -215,8 +215,8 @@ class Cameras:
         files = dict(detections_files)
         if "" in files:
             files[infos[0].topic] = files.pop("")
-        self.by_image: dict[int, Camera] = {}
-        self.by_detections: dict[int, list[Camera]] = {}
+        self.by_image: dict[int, CameraRun] = {}
+        self.by_detections: dict[int, list[CameraRun]] = {}
         for info in infos:
             source: DetectionSource
             if model is not None:
@@ -227,7 +227,7 @@ class Cameras:
                 source = TopicDetections(det.topic, ids, tolerance_ns, max_pending, max_pending_bytes)
             else:
                 source = FileDetections(files[info.topic], max_pending, max_pending_bytes)
-            cam = Camera(info, source, config, 0 if model is not None else work_width)
+            cam = CameraRun(info, source, config, 0 if model is not None else work_width)
             cam.colour = model is not None  # the detector needs the full colour image
             for i in sorted(source.topic_ids):
                 self.by_detections.setdefault(i, []).append(cam)

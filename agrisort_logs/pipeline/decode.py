@@ -9,14 +9,14 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 from agrisort_logs.detect import Frame
 from agrisort_logs.errors import EncodingError, FrameError
-from agrisort_logs.pipeline.camera import Camera
+from agrisort_logs.pipeline.camera import CameraRun
 from agrisort_logs.recording.imagedecode import decode_image, flush_stderr, jpeg_size, reduction_for
 from agrisort_logs.recording.images import DecodedFrame, ImageMessage
 
 __all__ = ["DecodeQueue", "decode_for_tracking"]
 
 _Result = tuple[DecodedFrame | None, str, float]
-Decoded = Callable[[Camera, Frame, DecodedFrame | None, str], None]
+Decoded = Callable[[CameraRun, Frame, DecodedFrame | None, str], None]
 """Called with each frame in order: the decoded image, or None and the reason it failed."""
 
 
@@ -59,12 +59,12 @@ class DecodeQueue:
 
     def __init__(self, workers: int, on_decoded: Decoded, timings: dict[str, float]) -> None:
         self._pool = ThreadPoolExecutor(max_workers=workers) if workers > 0 else None
-        self._inflight: deque[tuple[Camera, Frame, Future[_Result] | None]] = deque()
+        self._inflight: deque[tuple[CameraRun, Frame, Future[_Result] | None]] = deque()
         self._depth = max(1, workers) + 1
         self._on_decoded = on_decoded
         self._timings = timings
 
-    def submit(self, cam: Camera, frames: list[Frame]) -> None:
+    def submit(self, cam: CameraRun, frames: list[Frame]) -> None:
         """Queue frames for decoding; hands on the oldest ones while too many are in flight."""
         for f in frames:
             fut = (

@@ -20,12 +20,12 @@ from agrisort_logs.recording.images import DecodedFrame
 
 if TYPE_CHECKING:
     from agrisort_logs.detect.yolo import YoloDetector
-    from agrisort_logs.pipeline.camera import Camera
+    from agrisort_logs.pipeline.camera import CameraRun
 
 __all__ = ["ModelStage", "open_model"]
 
-_Item = tuple["Camera", Frame, DecodedFrame]
-Ready = Callable[["Camera", Frame, DecodedFrame], None]
+_Item = tuple["CameraRun", Frame, DecodedFrame]
+Ready = Callable[["CameraRun", Frame, DecodedFrame], None]
 
 
 class ModelStage:
@@ -51,7 +51,7 @@ class ModelStage:
         self.frames = 0
         self.detections = 0
 
-    def add(self, cam: Camera, frame: Frame, decoded: DecodedFrame) -> None:
+    def add(self, cam: CameraRun, frame: Frame, decoded: DecodedFrame) -> None:
         """Take one decoded frame; a full batch goes to the model."""
         self._current.append((cam, frame, decoded))
         if len(self._current) >= self.batch:

@@ -22,7 +22,7 @@ from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, w
 from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
-from agrisort_logs.pipeline.camera import Camera, Cameras
+from agrisort_logs.pipeline.camera import CameraRun, Cameras
 from agrisort_logs.pipeline.decode import DecodeQueue
 from agrisort_logs.pipeline.detecting import ModelStage, open_model
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
@@ -209,14 +209,14 @@ class _Run:
             c.source.push_detections(d.stamp_ns, Detections(d.boxes, d.scores, d.class_ids), msg.log_time)
             queue.submit(c, c.source.ready(final=False))
 
-    def _decoded(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
+    def _decoded(self, cam: CameraRun, frame: Frame, decoded: DecodedFrame | None, why: str) -> None:
         """A decoded frame goes to the model (with ``--model``) or straight to tracking."""
         if decoded is not None and self.stage is not None:
             self.stage.add(cam, frame, decoded)
         else:
             self._track(cam, frame, decoded, why)
 
-    def _track(self, cam: Camera, frame: Frame, decoded: DecodedFrame | None, why: str = "") -> None:
+    def _track(self, cam: CameraRun, frame: Frame, decoded: DecodedFrame | None, why: str = "") -> None:
         """Track a decoded frame and write its outputs (a frame that did not decode is skipped)."""
         if decoded is None:
             cam.skip(self.rec.path, frame.index, frame.log_time, why, frame.stamp_ns)

@@ -23,11 +23,11 @@ from agrisort_logs.recording.model import (
 from agrisort_logs.recording.opening import open_recording, recording_stem
 from agrisort_logs.recording.ros1bag import Ros1BagRecording
 from agrisort_logs.recording.sqlite import Db3Recording
-from agrisort_logs.recording.topics import Camera, detection_topics, find_cameras, pick_cameras
+from agrisort_logs.recording.topics import CameraTopic, detection_topics, find_cameras, pick_cameras
 
 __all__ = [
     "Attachment",
-    "Camera",
+    "CameraTopic",
     "Damage",
     "Db3Recording",
     "DecodedFrame",

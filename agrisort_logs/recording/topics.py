@@ -18,7 +18,7 @@ from agrisort_logs.recording.images import (
 )
 from agrisort_logs.recording.model import Recording, TopicInfo
 
-__all__ = ["Camera", "detection_topics", "find_cameras", "first_messages", "pick_cameras"]
+__all__ = ["CameraTopic", "detection_topics", "find_cameras", "first_messages", "pick_cameras"]
 
 
 def first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> dict[int, ImageMessage | None]:
@@ -42,7 +42,7 @@ def first_messages(rec: Recording, ids: set[int], decoder: MessageDecoder) -> di
 
 
 @dataclass(frozen=True)
-class Camera:
+class CameraTopic:
     """An image topic of a recording.
 
     Attributes:
@@ -56,18 +56,18 @@ class Camera:
     first: ImageMessage | None
 
 
-def find_cameras(rec: Recording, decoder: MessageDecoder) -> dict[str, Camera]:
+def find_cameras(rec: Recording, decoder: MessageDecoder) -> dict[str, CameraTopic]:
     """Image topics of a recording by name, with their kind from the first message's encoding or format."""
     ids = {t.id for t in rec.topics.values() if t.msgtype in IMAGE_TYPES and (t.count is None or t.count > 0)}
     first = first_messages(rec, ids, decoder)
-    out: dict[str, Camera] = {}
+    out: dict[str, CameraTopic] = {}
     for tid in sorted(ids):
         info = rec.topics[tid]
         img = first.get(tid)
         kind = None if img is None else image_kind(img.encoding, img.compressed)
         if kind is None and "depth" in info.topic.lower():
             kind = DEPTH
-        out.setdefault(info.topic, Camera(info, kind, img))
+        out.setdefault(info.topic, CameraTopic(info, kind, img))
     return out
 
 
