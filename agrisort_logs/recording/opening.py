@@ -9,8 +9,8 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.mcapfile import McapRecording
-from agrisort_logs.recording.mcaprecords import MAGIC
+from agrisort_logs.recording.mcap.recording import McapRecording
+from agrisort_logs.recording.mcap.records import MAGIC
 from agrisort_logs.recording.model import Damage, Recording
 from agrisort_logs.recording.ros1bag import Ros1BagRecording
 from agrisort_logs.recording.ros1scan import Ros1ScanRecording

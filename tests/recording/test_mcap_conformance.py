@@ -17,7 +17,7 @@ import pytest
 from conftest import SHARED
 
 from agrisort_logs.cli import main
-from agrisort_logs.recording.mcapreader import McapFileReader
+from agrisort_logs.recording.mcap.reader import McapFileReader
 from agrisort_logs.recording.model import normalise_type
 from agrisort_logs.recording.opening import open_recording
 

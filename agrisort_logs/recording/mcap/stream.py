@@ -20,7 +20,7 @@ from typing import BinaryIO
 import numpy as np
 from mcap.records import Channel, ChunkIndex, Schema, Statistics
 
-from agrisort_logs.recording.mcaprecords import (
+from agrisort_logs.recording.mcap.records import (
     MAX_CHUNK,
     OP_ATTACHMENT,
     OP_CHANNEL,
@@ -77,7 +77,7 @@ class McapStream:
         summary_ok: That summary reads whole (its CRC holds, where it has one), though it has no chunk index.
         summary_stats: Its statistics record, when it has one.
         summary_sections: The kinds of record the summary holds ("schemas", "statistics"...), as
-            :data:`~agrisort_logs.recording.mcapindex.SECTION_NAMES` names them; empty without one,
+            :data:`~agrisort_logs.recording.mcap.index.SECTION_NAMES` names them; empty without one,
             ``["damaged"]`` where it cannot be used.
         damage: What could not be read.
     """

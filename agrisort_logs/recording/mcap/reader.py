@@ -2,7 +2,7 @@
 
 An intact file (valid footer, summary CRC, chunk indexes that point at chunks) is read chunk by chunk through
 its index, merging chunks that overlap in time so that messages come in log-time order. Every other file is
-read from the start (:class:`~agrisort_logs.recording.mcapstream.McapStream`): a file cut off mid-write or
+read from the start (:class:`~agrisort_logs.recording.mcap.stream.McapStream`): a file cut off mid-write or
 with a damaged summary (noted as damage), and an intact one that has no chunk index to read through (an
 unchunked file, or one without a summary). A damaged chunk (bad CRC, undecompressable) is skipped and
 reported; a chunk cut off by the end of the file gives up the messages it holds whole.
@@ -19,8 +19,8 @@ from pathlib import Path
 from mcap.records import Channel, ChunkIndex, Header, Metadata, Schema, Statistics
 
 from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.mcapindex import SECTION_NAMES, Tally, message_index_tally
-from agrisort_logs.recording.mcaprecords import (
+from agrisort_logs.recording.mcap.index import SECTION_NAMES, Tally, message_index_tally
+from agrisort_logs.recording.mcap.records import (
     FOOTER_LEN,
     MAGIC,
     OP_ATTACHMENT,
@@ -43,7 +43,7 @@ from agrisort_logs.recording.mcaprecords import (
     parse_record,
     plausible_opcode,
 )
-from agrisort_logs.recording.mcapstream import McapStream
+from agrisort_logs.recording.mcap.stream import McapStream
 from agrisort_logs.recording.model import Attachment, RawChunk, open_checked
 
 __all__ = ["FileMessage", "McapFileReader"]

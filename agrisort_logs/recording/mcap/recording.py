@@ -1,6 +1,6 @@
 """Reading MCAP recordings: one MCAP file, or the MCAP files of a ROS 2 bag, as one recording.
 
-Each file is read by :class:`~agrisort_logs.recording.mcapreader.McapFileReader` (indexed when its summary
+Each file is read by :class:`~agrisort_logs.recording.mcap.reader.McapFileReader` (indexed when its summary
 is intact, streamed when it is not); this module joins their channels into topics and merges their messages
 by log time.
 """
@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from agrisort_logs.errors import RecordingError
-from agrisort_logs.recording.mcapreader import McapFileReader
+from agrisort_logs.recording.mcap.reader import McapFileReader
 from agrisort_logs.recording.model import (
     Attachment,
     RawMessage,
