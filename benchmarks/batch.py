@@ -183,7 +183,7 @@ def _floor_task(path: str, motion: bool) -> dict[str, Any]:
     import cv2
 
     from agrisort_logs.batch.task import peak_rss_mb
-    from agrisort_logs.pipeline.decode import decode_for_tracking
+    from agrisort_logs.pipeline.workers import decode_for_tracking
     from agrisort_logs.recording import MessageDecoder, image_message, open_recording, pick_cameras
     from agrisort_logs.rosmsgs import make_typestore
     from tracker import TrackerConfig

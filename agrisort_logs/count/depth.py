@@ -1,6 +1,6 @@
 """A bunch box's distance from the depth image, and its size from the pinhole model.
 
-Depth frames are decoded to float32 metres by :mod:`agrisort_logs.count.depthdecode` (re-exported here);
+Depth frames are decoded to float32 metres by :mod:`agrisort_logs.count.depthimage` (re-exported here);
 :class:`DepthBuffer` pairs each colour frame with the depth frame of its stamp, :func:`box_depth_m` reads a
 box's distance and :func:`box_size_cm` its size from the camera's :class:`Intrinsics`.
 """
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agrisort_logs.count.depthdecode import DEPTH_ENCODINGS, decode_depth, decode_rvl
+from agrisort_logs.count.depthimage import DEPTH_ENCODINGS, decode_depth, decode_rvl
 from agrisort_logs.count.errors import CameraInfoError
 
 __all__ = [

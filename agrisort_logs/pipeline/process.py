@@ -3,7 +3,7 @@
 One pass over the recording in log-time order, through the stages: the reader (:mod:`agrisort_logs.recording`)
 yields raw messages; every message is copied to the outputs (:mod:`agrisort_logs.write`); each camera's
 images wait in its detection source (:mod:`agrisort_logs.detect`) until their detections are settled, are
-decoded on a worker thread (:mod:`agrisort_logs.pipeline.decode`) and tracked by the camera's own
+decoded on a worker thread (:mod:`agrisort_logs.pipeline.workers`) and tracked by the camera's own
 :class:`tracker.AgriSORT`; the tracks go out as messages and table rows.
 """
 
@@ -23,9 +23,9 @@ from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import CameraRun, Cameras
-from agrisort_logs.pipeline.decode import DecodeQueue
 from agrisort_logs.pipeline.detecting import ModelStage, open_model
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
+from agrisort_logs.pipeline.workers import DecodeQueue
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import make_typestore

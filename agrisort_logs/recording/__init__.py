@@ -6,11 +6,11 @@ messages into frames; :func:`pick_cameras` and :func:`detection_topics` choose w
 :func:`inspect_recording` describes a recording.
 """
 
-from agrisort_logs.recording.decoding import MessageDecoder
 from agrisort_logs.recording.imagedecode import decode_image
 from agrisort_logs.recording.images import DecodedFrame, ImageKind, ImageMessage, image_message
 from agrisort_logs.recording.inspection import InspectReport, inspect_recording
 from agrisort_logs.recording.mcap.recording import McapRecording
+from agrisort_logs.recording.messages import MessageDecoder
 from agrisort_logs.recording.model import (
     Attachment,
     Damage,

@@ -8,8 +8,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agrisort_logs.recording.decoding import MessageDecoder
 from agrisort_logs.recording.imagedecode import compressed_size
+from agrisort_logs.recording.messages import MessageDecoder
 from agrisort_logs.recording.model import RecordingKind, TopicInfo
 from agrisort_logs.recording.opening import open_recording
 from agrisort_logs.recording.topics import find_cameras

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agrisort_logs.errors import EncodingError, FrameError, MessageError, TopicError, UsageError
-from agrisort_logs.recording.decoding import MessageDecoder
 from agrisort_logs.recording.images import (
     COLOR,
     DEPTH,
@@ -16,6 +15,7 @@ from agrisort_logs.recording.images import (
     image_kind,
     image_message,
 )
+from agrisort_logs.recording.messages import MessageDecoder
 from agrisort_logs.recording.model import Recording, TopicInfo
 
 __all__ = ["CameraTopic", "detection_topics", "find_cameras", "first_messages", "pick_cameras"]

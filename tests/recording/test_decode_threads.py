@@ -21,7 +21,7 @@ import pytest
 from corrupt_images import bad_png_crc, png
 
 from agrisort_logs.errors import FrameError
-from agrisort_logs.pipeline.decode import decode_for_tracking
+from agrisort_logs.pipeline.workers import decode_for_tracking
 from agrisort_logs.recording.images import DecodedFrame, ImageMessage
 from agrisort_logs.stderr import LockedStderrHandler
 
