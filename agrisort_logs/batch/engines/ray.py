@@ -351,8 +351,11 @@ class RayExecutor(Executor):
         refs = list(self._pending)
         if cancel and refs:
             for ref in refs:
+                # not force=True: Ray's core aborts the driver ("Tried to complete task that was not
+                # pending") when a force-cancelled task's reply lands as it finishes; without force the
+                # task gets a KeyboardInterrupt, and its process leaves its staging folder as any run does
                 with contextlib.suppress(Exception):  # a task that is finishing cannot be cancelled
-                    self._ray.cancel(ref, force=True)
+                    self._ray.cancel(ref, force=False)
             with contextlib.suppress(Exception):  # a cluster that is gone has nothing left to wait for
                 self._ray.wait(refs, num_returns=len(refs), timeout=_CANCEL_WAIT_S)
         self._pending.clear()
