@@ -8,7 +8,6 @@ then merges every done recording, so it ends with the same tables as an uninterr
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -24,7 +23,7 @@ from agrisort_logs.batch.progress import Progress, ProgressMode
 from agrisort_logs.batch.report import BatchReport, merge_tables
 from agrisort_logs.batch.task import TaskResult, TaskSpec, attempts_path
 from agrisort_logs.errors import OutputError
-from agrisort_logs.pipeline.naming import output_names
+from agrisort_logs.pipeline.naming import output_names, same_path, summary_recording
 from agrisort_logs.pipeline.process import ProcessOptions
 
 __all__ = ["BatchOptions", "Plan", "plan_batch", "run_batch"]
@@ -143,13 +142,6 @@ def _clean(spec: TaskSpec, local: bool) -> None:
         remove_stale(spec.out / spec.name)
 
 
-def _same_path(a: str | Path, b: str | Path) -> bool:
-    try:
-        return Path(a).resolve() == Path(b).resolve()
-    except (OSError, RuntimeError, ValueError):
-        return str(a) == str(b)
-
-
 def _other_recording(folder: Path, path: Path, sidecar: dict[str, Any] | None, fp: Fingerprint) -> str:
     """The recording whose outputs ``folder`` holds, where it is not ``path`` ("" when it is, or none).
 
@@ -159,22 +151,13 @@ def _other_recording(folder: Path, path: Path, sidecar: dict[str, Any] | None, f
     if not folder.is_dir():  # nothing there to keep (a sidecar left by a folder removed since)
         return ""
     if sidecar is None:
-        named, moved = _summary_recording(folder), False
+        named, moved = summary_recording(folder), False
     else:
         stored = sidecar.get("fingerprint")
         named, moved = sidecar.get("recording"), isinstance(stored, dict) and stored.get("input") == fp.input
-    if not isinstance(named, str) or not named or moved or _same_path(named, path):
+    if not isinstance(named, str) or not named or moved or same_path(named, path):
         return ""
     return named
-
-
-def _summary_recording(folder: Path) -> str | None:
-    try:
-        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return None
-    named = summary.get("recording") if isinstance(summary, dict) else None
-    return named if isinstance(named, str) else None
 
 
 def _recheck(plan: Plan, report: BatchReport) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from agrisort_logs.recording import recording_stem
 
-__all__ = ["output_names", "outputs_of_another"]
+__all__ = ["output_names", "outputs_of_another", "same_path", "summary_recording"]
 
 
 def _kind(path: Path) -> str:
@@ -60,6 +60,24 @@ def output_names(paths: Sequence[str | Path]) -> list[tuple[str, str]]:
     return out
 
 
+def same_path(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name the same file once resolved (compared as given where they cannot be)."""
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except (OSError, RuntimeError, ValueError):
+        return str(a) == str(b)
+
+
+def summary_recording(folder: Path) -> str | None:
+    """The recording a processed folder's summary.json names, or None (no summary, or none named)."""
+    try:
+        summary = json.loads((Path(folder) / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    named = summary.get("recording") if isinstance(summary, dict) else None
+    return named if isinstance(named, str) and named else None
+
+
 def outputs_of_another(folder: Path, recording: str | Path) -> str:
     """The recording whose outputs ``folder`` holds, where that is not ``recording`` ("" otherwise).
 
@@ -73,15 +91,5 @@ def outputs_of_another(folder: Path, recording: str | Path) -> str:
     Returns:
         The other recording's path as its summary gives it, or "".
     """
-    try:
-        summary = json.loads((Path(folder) / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return ""
-    named = summary.get("recording") if isinstance(summary, dict) else None
-    if not isinstance(named, str) or not named:
-        return ""
-    try:
-        same = Path(named).resolve() == Path(recording).resolve()
-    except (OSError, RuntimeError, ValueError):
-        same = named == str(recording)
-    return "" if same else named
+    named = summary_recording(folder)
+    return "" if named is None or same_path(named, recording) else named
