@@ -28,8 +28,9 @@ __all__ = ["CameraRun", "Cameras"]
 log = logging.getLogger(__name__)
 
 _EARLIER_FRAMES = 4096
-_WARNED_FRAMES = 5  # skipped frames of one camera named on stderr; the rest are counted in summary.json
 """Tracker frames whose (frame index, stamp) are kept for backfilled boxes."""
+_WARNED_FRAMES = 5
+"""Skipped frames of one camera named on stderr; the rest are listed in summary.json only."""
 
 
 class CameraRun:
@@ -80,17 +81,14 @@ class CameraRun:
         entry.update(log_time=log_time, reason=reason)
         self.summary.skipped.append(entry)
         n = self.summary.frames_skipped
-        if n < _WARNED_FRAMES:
-            log.warning("%s: %s frame %d skipped: %s", path, self.info.topic, index, reason)
-        elif n == _WARNED_FRAMES:
-            log.warning(
-                "%s: %s frame %d skipped: %s; further skipped frames of this topic are not named here "
-                "(summary.json lists every one under cameras[].skipped)",
-                path,
-                self.info.topic,
-                index,
-                reason,
+        if n <= _WARNED_FRAMES:
+            more = (
+                "; further skipped frames of this topic are not named here (summary.json lists every one "
+                "under cameras[].skipped)"
+                if n == _WARNED_FRAMES
+                else ""
             )
+            log.warning("%s: %s frame %d skipped: %s%s", path, self.info.topic, index, reason, more)
 
     def track(self, path: Path, frame: Frame, decoded: DecodedFrame) -> Tracks:
         """Track one decoded frame with its detections (bad ones dropped, counted and warned about)."""
