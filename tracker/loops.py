@@ -4,9 +4,11 @@ Chained frame-to-frame camera motion drifts. When the camera comes back to a par
 than a few seconds ago, the remembered bunches are where the drifted chain puts them, and on a row of
 look-alike bunches a drift of one bunch spacing re-finds the neighbour. A visual SLAM system closes such
 a loop with the image, never with the map's objects alone: :class:`LoopCloser` keeps sparse keyframes
-(ORB features and the frame's transform to the row frame) and, where the predicted view overlaps an old
-keyframe, registers the frame against it (features matched, a RANSAC affine fit). A closure is accepted
-only with enough inliers, a sane transform, and a correction that agrees with the predicted overlap.
+(ORB features, the frame's transform to the row frame and a JPEG thumbnail of its image) and, where the
+predicted view overlaps an old keyframe, registers the frame against it (features matched, a RANSAC
+similarity, then refined on the two images by :func:`tracker.closerefine.refine_closure`). A closure is
+accepted only with enough inliers, a sane transform, images that line up, and a correction that agrees
+with the predicted overlap.
 
 An accepted closure gives two things: the correction of the current frame's pose (the tracker carries its
 remembered tracks by it, weighted by how long ago each was last seen, as a pose graph would spread the
@@ -23,6 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from tracker.closerefine import decode_thumbnail, encode_thumbnail, refine_closure
 from tracker.closures import Closure, Correction, LoopStats, corrected_centres
 from tracker.closures import apply_transform as _apply
 from tracker.errors import ConfigError
@@ -45,6 +48,8 @@ class _Keyframe:
     centre: FloatArray  # (2,) its image centre in the row frame
     points: NDArray[np.float32]  # (N, 2) feature positions, full-resolution pixels
     descriptors: NDArray[np.uint8]  # (N, 32) ORB descriptors
+    thumb: NDArray[np.uint8]  # the grey image the features were found on, as JPEG bytes (may be empty)
+    thumb_scale: float  # its pixels -> full-resolution ones
 
 
 def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
@@ -81,8 +86,12 @@ class LoopCloser:
         max_correction: Largest correction accepted, in image widths (mean over the frame).
         n_features: ORB features per keyframe or registered frame.
         ransac_px: RANSAC threshold in working-image pixels.
-        max_keyframes: Keyframes kept at most (about 12 KB each); beyond it the oldest is dropped.
+        max_keyframes: Keyframes kept at most (about 24 KB each with ``refine``, 12 KB without); beyond it
+            the oldest is dropped.
         work_width: The image given is halved until it is at most this wide before its features are found.
+        refine: Keep each keyframe's image (a JPEG thumbnail, about 12 KB) and refine a closure on the two
+            images (:func:`tracker.closerefine.refine_closure`); a closure the images do not confirm is
+            rejected. False: the feature fit is the closure.
 
     Raises:
         ConfigError: A setting is out of range.
@@ -100,6 +109,7 @@ class LoopCloser:
         ransac_px: float = 2.0,
         max_keyframes: int = 4000,
         work_width: int = 400,
+        refine: bool = True,
     ) -> None:
         if spacing <= 0 or min_age_s < 0 or check_s < 0 or min_inliers < 6 or not 0 < min_overlap <= 1:
             raise ConfigError(
@@ -115,6 +125,7 @@ class LoopCloser:
         self.ransac_px = ransac_px
         self.max_keyframes = max_keyframes
         self.work_width = work_width
+        self.refine = refine
         self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10, nlevels=4)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.reset()
@@ -137,7 +148,7 @@ class LoopCloser:
     @property
     def keyframe_bytes(self) -> int:
         """Memory held by the keyframes' features."""
-        return sum(k.points.nbytes + k.descriptors.nbytes + 200 for k in self._keyframes)
+        return sum(k.points.nbytes + k.descriptors.nbytes + k.thumb.nbytes + 200 for k in self._keyframes)
 
     def advance(self, motion: FloatArray, dt: float, image_size: tuple[int, int]) -> None:
         """Move to the next frame: ``motion`` is the previous frame's pixels -> this frame's (3x3)."""
@@ -254,10 +265,20 @@ class LoopCloser:
             candidate = self._candidate()
             if candidate is not None:
                 self._last_check = self._time
-                out = self._register(candidate[0], candidate[1], pts, desc, to_full)
+                out = self._register(candidate[0], candidate[1], pts, desc, (gray, to_full))
         if self._wants_keyframe():
+            thumb = encode_thumbnail(gray) if self.refine else np.zeros(0, np.uint8)
             self._keyframes.append(
-                _Keyframe(self._frame, self._time, self._pose.copy(), self._centre(self._pose), pts, desc)
+                _Keyframe(
+                    self._frame,
+                    self._time,
+                    self._pose.copy(),
+                    self._centre(self._pose),
+                    pts,
+                    desc,
+                    thumb,
+                    to_full,
+                )
             )
             if len(self._keyframes) > self.max_keyframes:
                 del self._keyframes[0]
@@ -275,8 +296,9 @@ class LoopCloser:
         predicted: FloatArray,
         pts: NDArray[np.float32],
         desc: NDArray[np.uint8],
-        to_full: float,
+        image: tuple[Image, float],
     ) -> Correction | None:
+        gray, to_full = image
         self.stats.proposed += 1
         pairs = self._matcher.knnMatch(key.descriptors, desc, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
@@ -311,6 +333,15 @@ class LoopCloser:
         if not 0.5 <= scale <= 2.0 or _overlap(measured, self._size) < self.min_overlap:
             self._reject("implausible transform")
             return None
+        if self.refine:
+            thumb = decode_thumbnail(key.thumb)
+            refined = (
+                None if thumb is None else refine_closure(thumb, key.thumb_scale, gray, to_full, measured)
+            )
+            if refined is None:
+                self._reject("not confirmed by the images")
+                return None
+            measured = refined[0]
         correction = measured @ np.linalg.inv(predicted)  # predicted positions -> measured ones
         moved = float(np.mean(np.linalg.norm(_apply(correction, grid) - grid, axis=1)))
         if moved > self.max_correction * w:
