@@ -95,9 +95,11 @@ class MotionEstimator(ABC):
         self.ransac_px = float(ransac_px)
         self.overexposed = float(overexposed)
         self._scale = 1.0
+        self._prepared: tuple[Image, Image] | None = None  # the last frame estimate() saw, its grey image
 
     def reset(self) -> None:
         """Forget the previous frame."""
+        self._prepared = None
         self._reset_state()
 
     @abstractmethod
@@ -139,7 +141,18 @@ class MotionEstimator(ABC):
         with reason ``FIRST_FRAME`` ("first frame").
         """
         gray = self.prepare(frame)
+        self._prepared = (frame, gray)
         return self._to_full(self._estimate_gray(gray))
+
+    def prepared(self, frame: Image) -> Image:
+        """The grey working image of ``frame``: the one :meth:`estimate` last made, if of this very array.
+
+        Loop closing needs the frame's grey image too; on the frame just estimated it is not made twice.
+        """
+        last = self._prepared
+        if last is not None and last[0] is frame:
+            return last[1]
+        return self.prepare(frame)
 
     def _to_full(self, motion: CameraMotion) -> CameraMotion:
         if not motion.ok or self._scale == 1.0:

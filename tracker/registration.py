@@ -49,7 +49,7 @@ class Registration:
         frame, scale = self._image
 
         def prepare() -> tuple[Image, float]:
-            gray = self.estimator.prepare(frame)
+            gray = self.estimator.prepared(frame)
             return gray, frame.shape[1] / gray.shape[1] / scale
 
         correction = self.loops.check(prepare, force)

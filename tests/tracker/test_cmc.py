@@ -161,6 +161,24 @@ def test_working_resolution_is_converted_back_to_full_pixels(work_width: int, te
     np.testing.assert_allclose(motion.matrix[:2, 2], truth[:2, 2], atol=0.5 * scale)
 
 
+@pytest.mark.parametrize("method", ESTIMATING, ids=ESTIMATING)
+def test_prepared_reuses_the_estimated_frames_grey_image_only(method: str, texture: np.ndarray) -> None:
+    est = make_estimator(method, retry="orb-affine") if method.startswith("lk") else make_estimator(method)
+    frame = texture.copy()
+    est.estimate(frame)
+    first = est.prepared(frame)
+    assert est.prepared(frame) is first  # the image estimate() made, not a new one
+    np.testing.assert_array_equal(first, est.prepare(frame))
+    frame[:] = 255 - frame  # the same array with new pixels: a caller re-using its buffer
+    est.estimate(frame)
+    np.testing.assert_array_equal(est.prepared(frame), est.prepare(frame))
+    other = warp(texture, translation(4.0, 0.0))
+    np.testing.assert_array_equal(est.prepared(other), est.prepare(other))
+    assert est.prepared(other) is not est.prepared(other)  # never estimated: made each time
+    est.reset()
+    assert est.prepared(frame) is not est.prepared(frame)  # reset forgets it
+
+
 def test_grey_and_bgra_frames_are_accepted(texture: np.ndarray) -> None:
     truth = translation(-7.0, 4.0)
     moved = warp(texture, truth)
