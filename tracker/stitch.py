@@ -168,8 +168,12 @@ def _tracklets(
     out = []
     positions = row.to_row(frames, boxes) if len(frames) else np.zeros((0, 4))
     border = row.at_border(frames, boxes)
-    for tid in np.unique(ids):
-        sel = np.flatnonzero(ids == tid)
+    # the boxes of each id, in their order (a stable sort: one pass, not one scan of all boxes per id)
+    order = np.argsort(ids, kind="stable")
+    tids, starts = np.unique(ids[order], return_index=True)
+    ends = np.append(starts[1:], len(ids))
+    for tid, start, end in zip(tids.tolist(), starts.tolist(), ends.tolist(), strict=True):
+        sel = order[start:end]
         whole = sel[~border[sel]]
         fs = frames[sel]
         position = np.median(positions[whole if len(whole) else sel], axis=0)
@@ -185,6 +189,123 @@ def _iou(a: FloatArray, b: FloatArray) -> float:
     ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
     inter = max(iw, 0.0) * max(ih, 0.0)
     return float(inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-9))
+
+
+_BLOCK = 256  # tracklets whose candidate links are computed at once: memory O(_BLOCK * n), never O(n^2)
+
+
+def _candidates(
+    tracklets: Sequence[_Tracklet], max_distance: float, max_size_ratio: float, overlap_iou: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+    """Every allowed link a -> b (tracklet indexes) and its row-frame distance, as sparse arrays.
+
+    The tests of :func:`stitch` are made for a block of ``a`` at a time, against the ``b`` near enough
+    along the row to pass them, so that an hour of recording (thousands of tracklets) needs neither an
+    n x n matrix nor n x n tests; few pairs pass them.
+    """
+    n = len(tracklets)
+    if not n:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
+    pos = np.array([t.position for t in tracklets])  # (n, 4) row-frame [xc, yc, w, h]
+    first = np.array([t.first for t in tracklets])
+    last = np.array([t.last for t in tracklets])
+    cut = np.array([t.cut for t in tracklets])
+    # a link needs |dx| < max_distance * (a size no larger than the wider box): only the tracklets within
+    # that reach along x of a block (sorted by x) are tested against it
+    widest = float(np.nanmax(pos[:, 2]))
+    reach = max_distance * max(widest, 1e-9) * (1 + 1e-9) + 1e-9
+    by_x = np.argsort(pos[:, 0], kind="stable")
+    xs = pos[by_x, 0]
+    found_a, found_b, found_d = [], [], []
+    for lo in range(0, n, _BLOCK):
+        block = by_x[lo : lo + _BLOCK]
+        if np.isfinite(reach) and np.all(np.isfinite(xs)):
+            j0 = int(np.searchsorted(xs, xs[lo] - reach, side="left"))
+            j1 = int(np.searchsorted(xs, xs[min(n, lo + _BLOCK) - 1] + reach, side="right"))
+            window = by_x[j0:j1]
+        else:
+            window = by_x
+        p, c, q, e = pos[block], cut[block], pos[window], cut[window]
+        part = c[:, None] | e[None, :]  # [a, b] one of them is only a part of its bunch
+        size = np.where(
+            part[:, :, None],
+            np.maximum(p[:, None, 2:], q[None, :, 2:]),
+            (p[:, None, 2:] + q[None, :, 2:]) / 2,
+        )  # [a, b] the size their distance is measured in
+        ratio = q[None, :, 2:] / np.maximum(p[:, None, 2:], 1e-9)  # b's size over a's
+        d = np.linalg.norm((p[:, None, :2] - q[None, :, :2]) / np.maximum(size, 1e-9), axis=2)
+        # a -> b: b starts after a does (a world-memory tracklet can span b's frames, with gaps where b
+        # was seen); never two tracklets matched in one frame
+        ok = first[window][None, :] > first[block][:, None]
+        sizes_ok = np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
+        sizes_ok |= e[None, :] & ~c[:, None] & np.all(ratio <= max_size_ratio, axis=2)  # b a part of a
+        sizes_ok |= c[:, None] & ~e[None, :] & np.all(ratio >= 1 / max_size_ratio, axis=2)  # a of b
+        sizes_ok |= c[:, None] & e[None, :]  # two parts: their sizes say nothing
+        ok &= sizes_ok
+        ok &= d < max_distance
+        ia, ib = np.nonzero(ok)
+        keep = np.ones(len(ia), bool)
+        for k, (i, j) in enumerate(zip(ia.tolist(), ib.tolist(), strict=True)):
+            a, b = int(block[i]), int(window[j])
+            if last[a] < first[b]:
+                continue
+            # alive at the same time: never matched in one frame, and (seen without drift between them)
+            # their boxes must overlap as a track and its detection do
+            if tracklets[a].frames & tracklets[b].frames or (
+                not part[i, j] and _iou(pos[a], pos[b]) < overlap_iou
+            ):
+                keep[k] = False
+        found_a.append(block[ia[keep]])
+        found_b.append(window[ib[keep]])
+        found_d.append(d[ia[keep], ib[keep]])
+    return np.concatenate(found_a), np.concatenate(found_b), np.concatenate(found_d)
+
+
+def _assign(src: NDArray[np.intp], dst: NDArray[np.intp], dist: FloatArray) -> list[tuple[float, int, int]]:
+    """The links of one global assignment: the most links, then the least summed distance.
+
+    That is what the Hungarian algorithm gives on the n x n matrix of distances with a prohibitive cost
+    where no link is allowed; the allowed links fall apart into small connected groups, each solved on
+    its own sub-matrix, which gives the same optimum without the n x n matrix.
+    """
+    if not len(src):
+        return []
+    # connected groups of the bipartite graph (a as a left node, b as a right one), by union-find
+    left, right = np.unique(src), np.unique(dst)
+    li, ri = np.searchsorted(left, src), np.searchsorted(right, dst) + len(left)
+    up = list(range(len(left) + len(right)))
+
+    def top(i: int) -> int:
+        while up[i] != i:
+            up[i] = up[up[i]]
+            i = up[i]
+        return i
+
+    for u, v in zip(li.tolist(), ri.tolist(), strict=True):
+        ru, rv = top(u), top(v)
+        if ru != rv:
+            up[rv] = ru
+    group = np.array([top(int(u)) for u in li], np.int64)
+    big = 1e9
+    links: list[tuple[float, int, int]] = []
+    order = np.argsort(group, kind="stable")
+    bounds = np.flatnonzero(np.diff(group[order])) + 1
+    for edges in np.split(order, bounds):
+        if len(edges) == 1:
+            e = int(edges[0])
+            links.append((float(dist[e]), int(src[e]), int(dst[e])))
+            continue
+        rows, r_at = np.unique(src[edges], return_inverse=True)
+        cols, c_at = np.unique(dst[edges], return_inverse=True)
+        cost = np.full((len(rows), len(cols)), big)
+        cost[r_at, c_at] = dist[edges]
+        picked_r, picked_c = linear_sum_assignment(cost)
+        links.extend(
+            (float(cost[r, c]), int(rows[r]), int(cols[c]))
+            for r, c in zip(picked_r, picked_c, strict=True)
+            if cost[r, c] < big
+        )
+    return links
 
 
 def stitch(
@@ -227,40 +348,7 @@ def stitch(
         raise InputError(f"a box's frame is outside the row frame's {len(row)} frames")
     tracklets = _tracklets(frames, ids, boxes, row)
     n = len(tracklets)
-    big = 1e9
-    cost = np.full((n, n), big)
-    if n:
-        pos = np.array([t.position for t in tracklets])  # (n, 4) row-frame [xc, yc, w, h]
-        first = np.array([t.first for t in tracklets])
-        last = np.array([t.last for t in tracklets])
-        cut = np.array([t.cut for t in tracklets])
-        part = cut[:, None] | cut[None, :]  # [a, b] one of them is only a part of its bunch
-        size = np.where(
-            part[:, :, None],
-            np.maximum(pos[:, None, 2:], pos[None, :, 2:]),
-            (pos[:, None, 2:] + pos[None, :, 2:]) / 2,
-        )  # [a, b] the size their distance is measured in
-        ratio = pos[None, :, 2:] / np.maximum(pos[:, None, 2:], 1e-9)  # b's size over a's
-        d = np.linalg.norm((pos[:, None, :2] - pos[None, :, :2]) / np.maximum(size, 1e-9), axis=2)
-        # a -> b: b starts after a does (a world-memory tracklet can span b's frames, with gaps where b
-        # was seen); never two tracklets matched in one frame
-        ok = first[None, :] > first[:, None]
-        sizes_ok = np.all((ratio <= max_size_ratio) & (ratio >= 1 / max_size_ratio), axis=2)
-        sizes_ok |= cut[None, :] & ~cut[:, None] & np.all(ratio <= max_size_ratio, axis=2)  # b a part of a
-        sizes_ok |= cut[:, None] & ~cut[None, :] & np.all(ratio >= 1 / max_size_ratio, axis=2)  # a of b
-        sizes_ok |= cut[:, None] & cut[None, :]  # two parts: their sizes say nothing
-        ok &= sizes_ok
-        ok &= d < max_distance
-        for a, b in zip(*np.nonzero(ok), strict=True):
-            if last[a] < first[b]:
-                continue
-            # alive at the same time: never matched in one frame, and (seen without drift between them)
-            # their boxes must overlap as a track and its detection do
-            if tracklets[a].frames & tracklets[b].frames or (
-                not part[a, b] and _iou(pos[a], pos[b]) < overlap_iou
-            ):
-                ok[a, b] = False
-        cost[ok] = d[ok]
+    src, dst, dist = _candidates(tracklets, max_distance, max_size_ratio, overlap_iou)
     parent = list(range(n))
     members = {i: set(t.frames) for i, t in enumerate(tracklets)}
 
@@ -269,17 +357,7 @@ def stitch(
             i = parent[i]
         return i
 
-    links = []
-    if n:
-        rows_, cols = linear_sum_assignment(cost)
-        links = sorted(
-            (
-                (float(cost[a, b]), int(a), int(b))
-                for a, b in zip(rows_, cols, strict=True)
-                if cost[a, b] < big
-            ),
-            key=lambda x: tracklets[x[1]].first,
-        )
+    links = sorted(_assign(src, dst, dist), key=lambda x: (tracklets[x[1]].first, x[1]))
     merges = []
     for d, a, b in links:
         ra, rb = root(a), root(b)

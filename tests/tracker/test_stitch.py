@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
 from tracker import InputError, RowFrame, stitch
+
+stitch_module = importlib.import_module("tracker.stitch")  # the module (tracker.stitch is the function)
 
 
 def _pan(frames: int, dx: float, size: tuple[int, int] | None = None) -> RowFrame:
@@ -166,3 +170,39 @@ def test_bad_input() -> None:
         stitch(np.array([5]), np.array([1]), np.zeros((1, 4)), _pan(2, 0.0))
     with pytest.raises(InputError, match="finite 3x3"):
         RowFrame().add(np.full((3, 3), np.nan))
+
+
+@pytest.mark.parametrize("block", [None, 3], ids=["default-blocks", "blocks-of-3"])
+def test_a_long_row_joins_each_bunchs_own_passes_only(
+    block: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Hundreds of bunches, three passes each, seen up to 0.4 box apart (drift), 2.5 boxes between bunches.
+
+    Each bunch's three tracklets are one id and no two bunches share one, whatever the order of the ids
+    along the row and however the tracklets fall into the blocks that are tested together (blocks of 3:
+    almost every pair straddles two); one much wider bunch (a close-up) is seen 4 of its small
+    neighbours' sizes apart, which only the reach of the widest box finds.
+    """
+    if block is not None:
+        monkeypatch.setattr(stitch_module, "_BLOCK", block)
+    rng = np.random.default_rng(7)
+    bunches, passes, spacing = 260, 3, 150.0
+    wide = 130  # this bunch is 400 px wide, its passes 240 px apart; its neighbours 60 px
+    boxes: list[tuple[int, int, list[float]]] = []
+    for b in rng.permutation(bunches).tolist():  # ids given in no order along the row
+        for p in range(passes):
+            start = 40 * p + int(rng.integers(0, 20))
+            if b == wide:
+                x, size = b * spacing - 170 + 120.0 * p, 400.0
+            else:
+                x, size = b * spacing + float(rng.uniform(-12.0, 12.0)), 60.0
+            boxes += _seen(1 + b * passes + p, range(start, start + 8), x, 0.0, size)
+    frames = np.array([k for k, _, _ in boxes])
+    ids = np.array([t for _, t, _ in boxes])
+    xyxy = np.array([q for _, _, q in boxes])
+    result = stitch(frames, ids, xyxy, _pan(140, 0.0))
+    assert result.tracks_before == bunches * passes
+    for b in range(bunches):
+        own = {result.final_id[1 + b * passes + p] for p in range(passes)}
+        assert len(own) == 1, f"bunch {b}: {own}"
+    assert result.tracks_after == bunches
