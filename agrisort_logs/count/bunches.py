@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BUNCHES_SCHEMA",
+    "COUNTED_COLUMNS",
     "build_bunches",
     "bunch_cameras",
     "conform_bunches",
@@ -105,6 +106,7 @@ _OPTIONAL: dict[str, pa.DataType] = {
     "height_cm": pa.float64(),
 }
 _WORLD = ("along_m", "up_m", "same_as")
+COUNTED_COLUMNS = (*_REQUIRED, *_OPTIONAL)  # the tracks table's columns that counting reads
 _NOT_NULL = ("image_topic", "frame_index", "stamp_ns", "track_id", "score", "state")
 
 

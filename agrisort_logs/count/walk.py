@@ -9,19 +9,21 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
-from agrisort_logs.count.bunches import BUNCHES_SCHEMA, build_bunches
+from agrisort_logs.count.bunches import BUNCHES_SCHEMA, COUNTED_COLUMNS, build_bunches
 from agrisort_logs.count.depth import Intrinsics
 from agrisort_logs.count.rowmap import GnssTrack, RowMap
 from agrisort_logs.count.rows import RowTimeline
 from agrisort_logs.count.sightings import CameraSide, merge_sightings, place_in_world
 from agrisort_logs.count.yields import yield_table
 
-__all__ = ["WalkCount", "count_walk", "place_boxes"]
+__all__ = ["WalkCount", "count_walk", "counted_boxes", "place_boxes"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,27 @@ class WalkCount:
 
     bunches: pa.Table
     yield_: pa.Table
+
+
+def counted_boxes(path: Path) -> pa.Table:
+    """The boxes of a tracks.parquet that counting reads: the matched ones, in order, in the used columns.
+
+    Only the columns :func:`count_walk` uses are read, row group by row group, so that the coasting
+    boxes and the other columns (about half the table) are never held. The bunches counted from it are
+    those counted from the whole table.
+
+    Raises:
+        OSError, pyarrow.ArrowException: The file cannot be read.
+    """
+    parquet = pq.ParquetFile(path)
+    names = parquet.schema_arrow.names
+    columns = [c for c in names if c in COUNTED_COLUMNS]
+    schema = pa.schema([parquet.schema_arrow.field(c) for c in columns])
+    batches = [
+        b.filter(pc.equal(b.column("state"), "matched")) if "state" in columns else b
+        for b in parquet.iter_batches(columns=columns)
+    ]
+    return pa.Table.from_batches(batches, schema=schema)
 
 
 def place_boxes(tracks: pa.Table, timeline: RowTimeline, gnss: GnssTrack | None) -> pa.Table:

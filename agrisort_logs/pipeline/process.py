@@ -15,10 +15,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pyarrow.parquet as pq
-
 from agrisort_logs import __version__
-from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, write_table
+from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, counted_boxes, write_table
 from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
@@ -272,7 +270,7 @@ class _Run:
 
     def _count(self, summary: ProcessSummary) -> None:
         """The counting stage: bunches.parquet and yield.parquet from the finished tracks table."""
-        tracks = pq.read_table(self.outputs.tables.tracks.path)
+        tracks = counted_boxes(self.outputs.tables.tracks.path)  # its matched boxes: about half the table
         merged: dict[str, dict[int, list[int]]] = {}
         for cam in self.cams.all:
             if cam.stitched is not None:

@@ -343,3 +343,29 @@ def test_many_boxes_match_a_plain_loop() -> None:
             assert b["distance_m"] == pytest.approx(float(np.median(depths)), rel=1e-6)
         else:
             assert b["distance_m"] is None
+
+
+@pytest.mark.parametrize("schema", [TRACKS_SCHEMA, BARE_SCHEMA], ids=["as-process-writes", "before-sizes"])
+def test_counted_boxes_are_the_matched_rows_in_order_and_count_the_same(
+    schema: pa.Schema, tmp_path: Path
+) -> None:
+    from agrisort_logs.count import RowTimeline, count_walk, counted_boxes
+
+    rng = np.random.default_rng(3)
+    rows = []
+    for frame in range(120):
+        for tid in (1 + frame // 30, 7 + frame // 40):
+            state = "matched" if rng.random() < 0.6 else "coasting"
+            rows.append(box(tid, frame, score=float(rng.uniform(0.3, 0.9)), state=state))
+    path = tmp_path / "tracks.parquet"
+    pq.write_table(table(rows, schema), path, row_group_size=17)  # many row groups
+    read = counted_boxes(path)
+    whole = pq.read_table(path)
+    assert read.column_names == [c for c in schema.names if c not in ("recording", "class_id")]
+    assert set(read.column("state").to_pylist()) == {"matched"}
+    expected = whole.filter(pa.compute.equal(whole.column("state"), "matched")).select(read.column_names)
+    assert read.equals(expected)
+    timeline = RowTimeline([0, 1_000_000_000 + 60 * 100_000_000], ["row-1", "row-2"])  # a change mid-walk
+    counted = count_walk(read, recording="rec", timeline=timeline)
+    assert counted.bunches.equals(count_walk(whole, recording="rec", timeline=timeline).bunches)
+    assert counted.bunches.num_rows == len({r["track_id"] for r in rows if r["state"] == "matched"})
