@@ -171,7 +171,7 @@ def _tracklets(
     # the boxes of each id, in their order (a stable sort: one pass, not one scan of all boxes per id)
     order = np.argsort(ids, kind="stable")
     tids, starts = np.unique(ids[order], return_index=True)
-    ends = np.append(starts[1:], len(ids))
+    ends = np.append(starts[1:], len(ids)) if len(starts) else starts
     for tid, start, end in zip(tids.tolist(), starts.tolist(), ends.tolist(), strict=True):
         sel = order[start:end]
         whole = sel[~border[sel]]

@@ -206,3 +206,8 @@ def test_a_long_row_joins_each_bunchs_own_passes_only(
         own = {result.final_id[1 + b * passes + p] for p in range(passes)}
         assert len(own) == 1, f"bunch {b}: {own}"
     assert result.tracks_after == bunches
+
+
+def test_no_boxes_no_tracklets() -> None:
+    result = stitch(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), _pan(3, DX))
+    assert (result.final_id, result.merges, result.tracks_before, result.tracks_after) == ({}, [], 0, 0)
