@@ -70,9 +70,11 @@ class HeldTracks:
         self.spool = spool
         self._fh: BinaryIO | None = spool.open("wb")
         self.row = row
-        self._frames: list[NDArray[np.int64]] = []  # tracker frame index of each matched box
-        self._ids: list[NDArray[np.int64]] = []
-        self._boxes: list[NDArray[np.float32]] = []
+        # each matched box's tracker frame index, id and box, in growing arrays (a few small numpy arrays
+        # a frame would cost about 700 bytes a frame on their own: 75 MB an hour)
+        self._frames = array("q")
+        self._ids = array("q")
+        self._boxes = array("f")  # x1, y1, x2, y2 of each
         self._tracker_frames = 0
         self._reach = array("q")  # per frame: the earliest tracker frame its backfilled boxes go to
         self._end: list[BackfilledBox] = []  # the boxes of the tracks confirmed at the end
@@ -84,9 +86,9 @@ class HeldTracks:
         t = held.tracks
         k = t.frame_index
         matched = ~t.coasting
-        self._frames.append(np.full(int(matched.sum()), k, np.int64))
-        self._ids.append(t.ids[matched].astype(np.int64))
-        self._boxes.append(t.boxes[matched].astype(np.float32))
+        self._frames.frombytes(np.full(int(matched.sum()), k, np.int64).tobytes())
+        self._ids.frombytes(np.asarray(t.ids[matched], np.int64).tobytes())
+        self._boxes.frombytes(np.asarray(t.boxes[matched], np.float32).tobytes())
         self._keep(t.backfill)
         self._tracker_frames += 1
         self._reach.append(min((b.frame_index for b in t.backfill), default=k))
@@ -105,9 +107,11 @@ class HeldTracks:
 
     def _keep(self, boxes: list[BackfilledBox]) -> None:
         """Keep backfilled boxes (frame, id, box) for stitching, beside the matched ones."""
-        self._frames.append(np.array([b.frame_index for b in boxes], np.int64))
-        self._ids.append(np.array([b.track_id for b in boxes], np.int64))
-        self._boxes.append(np.array([b.box for b in boxes], np.float32).reshape(-1, 4))
+        if not boxes:
+            return
+        self._frames.frombytes(np.array([b.frame_index for b in boxes], np.int64).tobytes())
+        self._ids.frombytes(np.array([b.track_id for b in boxes], np.int64).tobytes())
+        self._boxes.frombytes(np.array([b.box for b in boxes], np.float32).reshape(-1, 4).tobytes())
 
     def stitch(self, config: TrackerConfig) -> StitchResult:
         """Decide the final ids (:func:`tracker.stitch.stitch` in the row frame).
@@ -115,9 +119,9 @@ class HeldTracks:
         Without ``config.offline_stitch`` every tracklet keeps its id (the frames are held only to place
         their backfilled boxes).
         """
-        frames = np.concatenate(self._frames) if self._frames else np.zeros(0, np.int64)
-        ids = np.concatenate(self._ids) if self._ids else np.zeros(0, np.int64)
-        boxes = np.concatenate(self._boxes).astype(np.float64) if self._boxes else np.zeros((0, 4))
+        frames = np.frombuffer(self._frames, np.int64) if len(self._frames) else np.zeros(0, np.int64)
+        ids = np.frombuffer(self._ids, np.int64) if len(self._ids) else np.zeros(0, np.int64)
+        boxes = np.frombuffer(self._boxes, np.float32).reshape(-1, 4).astype(np.float64)
         if not config.offline_stitch:
             n = len(np.unique(ids))
             self._matched = np.unique(frames * _KEY + ids)
