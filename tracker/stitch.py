@@ -270,22 +270,16 @@ def _assign(src: NDArray[np.intp], dst: NDArray[np.intp], dist: FloatArray) -> l
     """
     if not len(src):
         return []
-    # connected groups of the bipartite graph (a as a left node, b as a right one), by union-find
+    from scipy.sparse import coo_matrix  # scipy.sparse is loaded already (the pose graph); csgraph is
+    from scipy.sparse.csgraph import connected_components  # not, and only stitching needs it
+
+    # connected groups of the bipartite graph (a as a left node, b as a right one)
     left, right = np.unique(src), np.unique(dst)
     li, ri = np.searchsorted(left, src), np.searchsorted(right, dst) + len(left)
-    up = list(range(len(left) + len(right)))
-
-    def top(i: int) -> int:
-        while up[i] != i:
-            up[i] = up[up[i]]
-            i = up[i]
-        return i
-
-    for u, v in zip(li.tolist(), ri.tolist(), strict=True):
-        ru, rv = top(u), top(v)
-        if ru != rv:
-            up[rv] = ru
-    group = np.array([top(int(u)) for u in li], np.int64)
+    nodes = len(left) + len(right)
+    graph = coo_matrix((np.ones(len(src)), (li, ri)), shape=(nodes, nodes))
+    _, labels = connected_components(graph, directed=False)
+    group = labels[li]
     big = 1e9
     links: list[tuple[float, int, int]] = []
     order = np.argsort(group, kind="stable")
