@@ -191,7 +191,7 @@ def _iou(a: FloatArray, b: FloatArray) -> float:
     return float(inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-9))
 
 
-_BLOCK = 256  # tracklets whose candidate links are computed at once: memory O(_BLOCK * n), never O(n^2)
+_BLOCK = 256  # tracklets whose candidate links are tested at once, against those within reach: no n x n array
 
 
 def _candidates(
@@ -216,10 +216,11 @@ def _candidates(
     reach = max_distance * max(widest, 1e-9) * (1 + 1e-9) + 1e-9
     by_x = np.argsort(pos[:, 0], kind="stable")
     xs = pos[by_x, 0]
+    bounded = bool(np.isfinite(reach) and np.all(np.isfinite(xs)))  # else every block meets every tracklet
     found_a, found_b, found_d = [], [], []
     for lo in range(0, n, _BLOCK):
         block = by_x[lo : lo + _BLOCK]
-        if np.isfinite(reach) and np.all(np.isfinite(xs)):
+        if bounded:
             j0 = int(np.searchsorted(xs, xs[lo] - reach, side="left"))
             j1 = int(np.searchsorted(xs, xs[min(n, lo + _BLOCK) - 1] + reach, side="right"))
             window = by_x[j0:j1]

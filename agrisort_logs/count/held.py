@@ -119,8 +119,8 @@ class HeldTracks:
         Without ``config.offline_stitch`` every tracklet keeps its id (the frames are held only to place
         their backfilled boxes).
         """
-        frames = np.frombuffer(self._frames, np.int64) if len(self._frames) else np.zeros(0, np.int64)
-        ids = np.frombuffer(self._ids, np.int64) if len(self._ids) else np.zeros(0, np.int64)
+        frames = np.frombuffer(self._frames, np.int64)  # empty arrays give empty (0,) views
+        ids = np.frombuffer(self._ids, np.int64)
         boxes = np.frombuffer(self._boxes, np.float32).reshape(-1, 4).astype(np.float64)
         if not config.offline_stitch:
             n = len(np.unique(ids))
