@@ -21,6 +21,7 @@ from tracker.cmc import (
 from tracker.config import PRESETS, TrackerConfig
 from tracker.errors import ConfigError, InputError, TrackerError
 from tracker.kalman import BoxKalmanFilter
+from tracker.keyframes import KeyframeData, KeyframeStore, MemoryKeyframes
 from tracker.loops import Closure, LoopCloser, LoopStats
 from tracker.posegraph import Alignment, align_poses
 from tracker.stitch import Merge, RowFrame, StitchResult, stitch
@@ -38,9 +39,12 @@ __all__ = [
     "ConfigError",
     "IdentityEstimator",
     "InputError",
+    "KeyframeData",
+    "KeyframeStore",
     "LKEstimator",
     "LoopCloser",
     "LoopStats",
+    "MemoryKeyframes",
     "Merge",
     "MotionEstimator",
     "MotionSource",

@@ -29,8 +29,15 @@ from tracker.closerefine import decode_thumbnail, encode_thumbnail, refine_closu
 from tracker.closures import Closure, Correction, LoopStats, corrected_centres
 from tracker.closures import apply_transform as _apply
 from tracker.errors import ConfigError
+from tracker.keyframes import KeyframeData, KeyframeStore, MemoryKeyframes
 
-__all__ = ["Closure", "Correction", "LoopCloser", "LoopStats", "corrected_centres"]
+__all__ = [
+    "Closure",
+    "Correction",
+    "LoopCloser",
+    "LoopStats",
+    "corrected_centres",
+]
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -46,10 +53,8 @@ class _Keyframe:
     time: float
     pose: FloatArray  # 3x3: this keyframe's pixels -> row frame
     centre: FloatArray  # (2,) its image centre in the row frame
-    points: NDArray[np.float32]  # (N, 2) feature positions, full-resolution pixels
-    descriptors: NDArray[np.uint8]  # (N, 32) ORB descriptors
-    thumb: NDArray[np.uint8]  # the grey image the features were found on, as JPEG bytes (may be empty)
-    thumb_scale: float  # its pixels -> full-resolution ones
+    handle: int  # its features and thumbnail in the store
+    thumb_scale: float  # the thumbnail's pixels -> full-resolution ones
 
 
 def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
@@ -92,6 +97,8 @@ class LoopCloser:
         refine: Keep each keyframe's image (a JPEG thumbnail, about 12 KB) and refine a closure on the two
             images (:func:`tracker.closerefine.refine_closure`); a closure the images do not confirm is
             rejected. False: the feature fit is the closure.
+        store: Where the keyframes' features and thumbnails are kept (default: in memory); see
+            :meth:`use_store`.
 
     Raises:
         ConfigError: A setting is out of range.
@@ -110,6 +117,7 @@ class LoopCloser:
         max_keyframes: int = 4000,
         work_width: int = 400,
         refine: bool = True,
+        store: KeyframeStore | None = None,
     ) -> None:
         if spacing <= 0 or min_age_s < 0 or check_s < 0 or min_inliers < 6 or not 0 < min_overlap <= 1:
             raise ConfigError(
@@ -128,10 +136,22 @@ class LoopCloser:
         self.refine = refine
         self._orb = cv2.ORB.create(nfeatures=n_features, fastThreshold=10, nlevels=4)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+        self.store: KeyframeStore = store if store is not None else MemoryKeyframes()
         self.reset()
+
+    def use_store(self, store: KeyframeStore) -> None:
+        """Keep the keyframes' data in ``store`` from now on (before the walk's first keyframe).
+
+        Raises:
+            ValueError: Keyframes are already kept.
+        """
+        if self._keyframes:
+            raise ValueError("the keyframe store can change only before the first keyframe")
+        self.store = store
 
     def reset(self) -> None:
         """Forget the walk: keyframes, closures, pose and counters."""
+        self.store.clear()
         self.closures: list[Closure] = []
         self.stats = LoopStats()
         self._keyframes: list[_Keyframe] = []
@@ -145,10 +165,19 @@ class LoopCloser:
         self._size: tuple[int, int] = (0, 0)
         self._arrays: tuple[FloatArray, FloatArray] | None = None
 
+    def release_keyframes(self) -> None:
+        """Forget the keyframes but keep the closures and counters: the walk is over.
+
+        The store becomes an empty in-memory one, so that the caller may close its own.
+        """
+        self.store = MemoryKeyframes()
+        self._keyframes = []
+        self._arrays = None
+
     @property
     def keyframe_bytes(self) -> int:
-        """Memory held by the keyframes' features."""
-        return sum(k.points.nbytes + k.descriptors.nbytes + k.thumb.nbytes + 200 for k in self._keyframes)
+        """Memory held by the keyframes: their data in the store's memory and about 200 bytes each."""
+        return self.store.nbytes + 200 * len(self._keyframes)
 
     def advance(self, motion: FloatArray, dt: float, image_size: tuple[int, int]) -> None:
         """Move to the next frame: ``motion`` is the previous frame's pixels -> this frame's (3x3)."""
@@ -268,20 +297,13 @@ class LoopCloser:
                 out = self._register(candidate[0], candidate[1], pts, desc, (gray, to_full))
         if self._wants_keyframe():
             thumb = encode_thumbnail(gray) if self.refine else np.zeros(0, np.uint8)
+            handle = self.store.put(KeyframeData(pts, desc, thumb))
+            centre = self._centre(self._pose)
             self._keyframes.append(
-                _Keyframe(
-                    self._frame,
-                    self._time,
-                    self._pose.copy(),
-                    self._centre(self._pose),
-                    pts,
-                    desc,
-                    thumb,
-                    to_full,
-                )
+                _Keyframe(self._frame, self._time, self._pose.copy(), centre, handle, to_full)
             )
             if len(self._keyframes) > self.max_keyframes:
-                del self._keyframes[0]
+                self.store.discard(self._keyframes.pop(0).handle)
             self._arrays = None
             self.stats.keyframes = len(self._keyframes)
         return out
@@ -300,12 +322,13 @@ class LoopCloser:
     ) -> Correction | None:
         gray, to_full = image
         self.stats.proposed += 1
-        pairs = self._matcher.knnMatch(key.descriptors, desc, k=2)
+        data = self.store.get(key.handle)
+        pairs = self._matcher.knnMatch(data.descriptors, desc, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
         if len(good) < self.min_inliers:
             self._reject("too few matches")
             return None
-        src = key.points[[m.queryIdx for m in good]]
+        src = data.points[[m.queryIdx for m in good]]
         dst = pts[[m.trainIdx for m in good]]
         m, inl = cv2.estimateAffinePartial2D(  # a similarity: it extrapolates past a small overlap
             src,
@@ -334,7 +357,7 @@ class LoopCloser:
             self._reject("implausible transform")
             return None
         if self.refine:
-            thumb = decode_thumbnail(key.thumb)
+            thumb = decode_thumbnail(data.thumb)
             refined = (
                 None if thumb is None else refine_closure(thumb, key.thumb_scale, gray, to_full, measured)
             )

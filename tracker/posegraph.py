@@ -39,14 +39,14 @@ class Alignment:
     """What the global alignment did.
 
     Attributes:
-        poses: Every frame's aligned 3x3 transform, its pixels -> the row frame.
+        poses: (N, 3, 3): every frame's aligned transform, its pixels -> the row frame.
         used: Closures honoured by the solution.
         dropped: Closures dropped because the solution could not honour them (their indices).
         residual_px: Each used closure's mean residual after the solve, in row-frame pixels.
         seconds: Time the solve took.
     """
 
-    poses: list[FloatArray]
+    poses: FloatArray
     used: int
     dropped: list[int]
     residual_px: list[float]
@@ -78,9 +78,9 @@ def _design(q: FloatArray, origin: FloatArray, scale: float) -> FloatArray:
 
 
 def align_poses(
-    poses: Sequence[FloatArray],
+    poses: Sequence[FloatArray] | FloatArray,
     closures: Sequence[Closure],
-    image_sizes: Sequence[tuple[float, float]],
+    image_sizes: Sequence[tuple[float, float]] | FloatArray,
     closure_weight: float = 1.0,
     max_residual_px: float = 8.0,
     max_nodes: int = 5000,
@@ -89,7 +89,8 @@ def align_poses(
     """Align a walk's chained poses with its loop closures.
 
     Args:
-        poses: Every frame's chained 3x3 transform, its pixels -> the row frame (frame 0: the identity).
+        poses: Every frame's chained 3x3 transform, its pixels -> the row frame (frame 0: the identity);
+            a sequence of 3x3 arrays or one (N, 3, 3) array.
         closures: The walk's verified closures (:class:`tracker.closures.Closure`).
         image_sizes: Every frame's (width, height) (inf where unknown: a 1280x720 frame is assumed).
         closure_weight: Weight of a closure's residual against one frame-to-frame motion's.
@@ -106,19 +107,18 @@ def align_poses(
     """
     t0 = time.perf_counter()
     n = len(poses)
-    chained = [np.asarray(p, np.float64) for p in poses]
+    chained = np.array(poses, np.float64).reshape(-1, 3, 3)  # a copy: the caller's poses stay as they were
     if n < 2 or not closures:
         return Alignment(chained, 0, [], [], time.perf_counter() - t0)
-    sizes = np.array(
-        [(w, h) if np.isfinite(w) and np.isfinite(h) else (1280.0, 720.0) for w, h in image_sizes], float
-    ).reshape(-1, 2)
+    sizes = np.array(image_sizes, float).reshape(-1, 2)
+    sizes[~np.isfinite(sizes).all(axis=1)] = (1280.0, 720.0)
     stride = max(1, int(np.ceil(n / max_nodes)))
     nodes = np.arange(0, n, stride)
     if nodes[-1] != n - 1:
         nodes = np.append(nodes, n - 1)
     node_of = np.minimum(np.searchsorted(nodes, np.arange(n), side="right") - 1, len(nodes) - 1)
     scale = float(np.median(sizes[:, 0]))
-    node_poses = np.stack([chained[i] for i in nodes])
+    node_poses = chained[nodes]
     origin = _points_many(node_poses, (_GRID[4] * sizes[nodes])[:, None, :])[:, 0]  # node centres in the row
     active = list(range(len(closures)))
     dropped: list[int] = []
@@ -140,8 +140,8 @@ def align_poses(
     span = (nodes[nxt] - nodes[node_of]).astype(np.float64)
     a = np.where(span > 0, (np.arange(n) - nodes[node_of]) / np.where(span > 0, span, 1.0), 0.0)
     d = (1 - a)[:, None, None] * mats[node_of] + a[:, None, None] * mats[nxt]
-    aligned = np.einsum("nab,nbc->nac", d, np.stack(chained))
-    return Alignment(list(aligned), len(active), sorted(dropped), residual.tolist(), time.perf_counter() - t0)
+    aligned = np.einsum("nab,nbc->nac", d, chained)
+    return Alignment(aligned, len(active), sorted(dropped), residual.tolist(), time.perf_counter() - t0)
 
 
 def _correction_matrix(c: FloatArray, origin: FloatArray, scale: float) -> FloatArray:
@@ -154,7 +154,7 @@ def _correction_matrix(c: FloatArray, origin: FloatArray, scale: float) -> Float
 
 
 def _solve(
-    chained: list[FloatArray],
+    chained: FloatArray,
     closures: Sequence[Closure],
     active: list[int],
     nodes: NDArray[np.int64],
@@ -183,7 +183,7 @@ def _solve(
     # frames between them, as the chain's error grows with them); built for all nodes at once
     if m > 1:
         later = nodes[1:]
-        poses = np.stack([chained[i] for i in later])  # (m-1, 3, 3)
+        poses = chained[later]  # (m-1, 3, 3)
         pts = _GRID[None] * sizes[later][:, None, :]  # (m-1, G, 2): each frame's grid
         q = _points_many(poses, pts)
         w = 1.0 / np.sqrt(np.diff(nodes).astype(np.float64))

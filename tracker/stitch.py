@@ -36,11 +36,24 @@ class RowFrame:
 
     def __init__(self) -> None:
         self._to_frame: FloatArray = np.eye(3)
-        self._to_row: list[FloatArray] = []
-        self._sizes: list[tuple[float, float]] = []  # (width, height); inf where unknown
+        # every frame's transform to the row frame and its (width, height) (inf where unknown), in arrays
+        # that grow by doubling: 88 bytes a frame, not a small array and a tuple per frame (about 300)
+        self._n = 0
+        self._poses: FloatArray = np.zeros((0, 3, 3))
+        self._size_of: FloatArray = np.zeros((0, 2))
 
     def __len__(self) -> int:
-        return len(self._to_row)
+        return self._n
+
+    @property
+    def _to_row(self) -> FloatArray:
+        """The (N, 3, 3) transforms so far (a view)."""
+        return self._poses[: self._n]
+
+    @property
+    def _sizes(self) -> FloatArray:
+        """The (N, 2) image sizes so far (a view)."""
+        return self._size_of[: self._n]
 
     def add(self, motion: FloatArray, image_size: tuple[int, int] | None = None) -> None:
         """Append the next frame's motion (previous frame's pixels -> this frame's).
@@ -52,15 +65,21 @@ class RowFrame:
         m = np.asarray(motion, dtype=np.float64)
         if m.shape != (3, 3) or not np.all(np.isfinite(m)):
             raise InputError("motion must be a finite 3x3 matrix")
-        self._sizes.append((float(image_size[0]), float(image_size[1])) if image_size else (np.inf, np.inf))
-        if self._to_row:
+        n = self._n
+        if n:
             self._to_frame = m @ self._to_frame
         try:
             inverse = np.asarray(np.linalg.inv(self._to_frame), dtype=np.float64)
         except np.linalg.LinAlgError:  # a degenerate estimate: keep the previous frame's transform
-            inverse = self._to_row[-1] if self._to_row else np.eye(3)
+            inverse = self._poses[n - 1].copy() if n else np.eye(3)
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
-        self._to_row.append(inverse)
+        if n == len(self._poses):
+            grown = max(64, 2 * n)
+            self._poses = np.concatenate([self._poses, np.zeros((grown - n, 3, 3))])
+            self._size_of = np.concatenate([self._size_of, np.zeros((grown - n, 2))])
+        self._poses[n] = inverse
+        self._size_of[n] = (float(image_size[0]), float(image_size[1])) if image_size else (np.inf, np.inf)
+        self._n = n + 1
 
     def align(self, closures: Sequence[Closure], linear_prior: float = 0.1) -> Alignment:
         """Align the walk with its loop closures (:func:`tracker.posegraph.align_poses`), in place.
@@ -77,9 +96,10 @@ class RowFrame:
             What the alignment did (the closures used and dropped, its time).
         """
         result = align_poses(self._to_row, closures, self._sizes, linear_prior=linear_prior)
-        self._to_row = result.poses
-        if self._to_row:
-            self._to_frame = np.asarray(np.linalg.inv(self._to_row[-1]), dtype=np.float64)
+        self._poses = np.ascontiguousarray(result.poses, dtype=np.float64).reshape(-1, 3, 3)
+        self._size_of = self._size_of[: self._n].copy()
+        if self._n:
+            self._to_frame = np.asarray(np.linalg.inv(self._poses[self._n - 1]), dtype=np.float64)
         return result
 
     def transforms(self) -> list[FloatArray]:
@@ -94,7 +114,7 @@ class RowFrame:
         if not len(b):
             return np.zeros(0, bool)
         f = np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))
-        size = np.array(self._sizes, dtype=np.float64).reshape(-1, 2)[f]
+        size = self._sizes[f]
         return (
             (b[:, 0] <= margin)
             | (b[:, 1] <= margin)
@@ -109,7 +129,7 @@ class RowFrame:
         if f.ndim == 0:
             a = np.broadcast_to(self._to_row[int(f)], (len(b), 3, 3))
         else:
-            a = np.stack([self._to_row[int(i)] for i in f]) if len(f) else np.zeros((0, 3, 3))
+            a = self._to_row[f] if len(f) else np.zeros((0, 3, 3))
         centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, np.ones(len(b))], axis=1)
         p = np.einsum("nij,nj->ni", a, centres)
         scale = np.sqrt(np.abs(np.linalg.det(a[:, :2, :2]))) if len(b) else np.zeros(0)

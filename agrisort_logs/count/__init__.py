@@ -38,7 +38,7 @@ from agrisort_logs.count.held import HeldFrame, HeldTracks
 from agrisort_logs.count.rowmap import DEFAULT_MAX_GAP_NS, GnssTrack, RowMap
 from agrisort_logs.count.rows import ROWS_CSV_COLUMNS, RowTimeline, parse_time_ns, row_from_metadata
 from agrisort_logs.count.stitching import stitch_rows
-from agrisort_logs.count.walk import WalkCount, count_walk, counted_boxes, place_boxes
+from agrisort_logs.count.walk import CountedBoxes, WalkCount, count_walk, counted_boxes, place_boxes
 from agrisort_logs.count.yields import (
     METADATA_SETTINGS,
     METADATA_VERSION,
@@ -61,6 +61,7 @@ __all__ = [
     "BunchesFileError",
     "BunchesTableError",
     "CameraInfoError",
+    "CountedBoxes",
     "DepthBuffer",
     "DepthEncodingError",
     "DepthFrameError",

@@ -23,7 +23,7 @@ from agrisort_logs.count.rows import RowTimeline
 from agrisort_logs.count.sightings import CameraSide, merge_sightings, place_in_world
 from agrisort_logs.count.yields import yield_table
 
-__all__ = ["WalkCount", "count_walk", "counted_boxes", "place_boxes"]
+__all__ = ["CountedBoxes", "WalkCount", "count_walk", "counted_boxes", "place_boxes"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,34 @@ class WalkCount:
     yield_: pa.Table
 
 
+class CountedBoxes:
+    """The boxes of a tracks table that counting reads, gathered batch by batch as the table goes by.
+
+    Only the matched boxes and the columns :func:`count_walk` uses are kept (about half the table), so
+    ``process`` gathers them from the batches it writes to tracks.parquet instead of reading the file back:
+    the same rows, never the coasting ones or the other columns.
+
+    Args:
+        schema: The tracks table's schema.
+    """
+
+    def __init__(self, schema: pa.Schema) -> None:
+        self._columns = [c for c in schema.names if c in COUNTED_COLUMNS]
+        self._schema = pa.schema([schema.field(c) for c in self._columns])
+        self._batches: list[pa.RecordBatch] = []
+
+    def add(self, batch: pa.RecordBatch) -> None:
+        """Keep a batch's matched boxes in the used columns."""
+        b = batch.select(self._columns)
+        if "state" in self._columns:
+            b = b.filter(pc.equal(b.column("state"), "matched"))
+        self._batches.append(b)
+
+    def table(self) -> pa.Table:
+        """Every box kept so far, in order."""
+        return pa.Table.from_batches(self._batches, schema=self._schema)
+
+
 def counted_boxes(path: Path) -> pa.Table:
     """The boxes of a tracks.parquet that counting reads: the matched ones, in order, in the used columns.
 
@@ -50,14 +78,10 @@ def counted_boxes(path: Path) -> pa.Table:
         OSError, pyarrow.ArrowException: The file cannot be read.
     """
     parquet = pq.ParquetFile(path)
-    names = parquet.schema_arrow.names
-    columns = [c for c in names if c in COUNTED_COLUMNS]
-    schema = pa.schema([parquet.schema_arrow.field(c) for c in columns])
-    batches = [
-        b.filter(pc.equal(b.column("state"), "matched")) if "state" in columns else b
-        for b in parquet.iter_batches(columns=columns)
-    ]
-    return pa.Table.from_batches(batches, schema=schema)
+    boxes = CountedBoxes(parquet.schema_arrow)
+    for batch in parquet.iter_batches(columns=boxes._columns):
+        boxes.add(batch)
+    return boxes.table()
 
 
 def place_boxes(tracks: pa.Table, timeline: RowTimeline, gnss: GnssTrack | None) -> pa.Table:

@@ -16,6 +16,7 @@ from agrisort_logs.detect import (
     TopicDetections,
     valid_detections,
 )
+from agrisort_logs.pipeline.keyframes import SpooledKeyframes
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, TopicInfo
 from agrisort_logs.recording.images import IMAGE_TYPES, DecodedFrame, ImageMessage
 from agrisort_logs.recording.topics import detection_topics, pick_cameras
@@ -65,6 +66,21 @@ class CameraRun:
         self.colour = False  # decode in colour at full size (a model detects on it)
         self.stitched: StitchResult | None = None
         self.alignment: Alignment | None = None  # the row frame's global alignment (loop closures)
+        self.keyframes: SpooledKeyframes | None = None  # loop closing's keyframes, in a spool file
+
+    def spool_keyframes(self, path: Path) -> None:
+        """Keep loop closing's keyframes in a spool file at ``path`` (before the first frame)."""
+        if self.tracker.loops is not None and self.keyframes is None:
+            self.keyframes = SpooledKeyframes(path)
+            self.tracker.loops.use_store(self.keyframes)
+
+    def close_keyframes(self) -> None:
+        """Remove the keyframes' spool file (after the last frame; the tracker keeps no keyframes then)."""
+        if self.keyframes is not None:
+            if self.tracker.loops is not None:
+                self.tracker.loops.release_keyframes()
+            self.keyframes.close()
+            self.keyframes = None
 
     def on_image(self, msg: RawMessage, img: ImageMessage) -> None:
         """Take a new image message; it waits in the detection source."""

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from agrisort_logs import __version__
-from agrisort_logs.count import HeldFrame, HeldTracks, Intrinsics, count_walk, counted_boxes, write_table
+from agrisort_logs.count import CountedBoxes, HeldFrame, HeldTracks, Intrinsics, count_walk, write_table
 from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
@@ -28,6 +28,7 @@ from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
+from agrisort_logs.write.tables import TRACKS_SCHEMA
 from tracker import TrackerConfig
 
 __all__ = ["CameraSummary", "ProcessOptions", "ProcessSummary", "RowOptions", "process_recording"]
@@ -108,10 +109,17 @@ class _Run:
         try:
             save = opts.model is not None and opts.model.save_detections
             self.outputs.start([c.topics for c in self.cams.all], detections=save)
-            if opts.config.offline_stitch or opts.config.backfill:  # held: stitched, backfills placed
-                for i, cam in enumerate(self.cams.all):
-                    cam.held = HeldTracks(self.outputs.staging / f".tracks-{i}.spool", cam.row)
+            # what counting reads of tracks.parquet, gathered as it is written (not read back)
+            self.counted = CountedBoxes(TRACKS_SCHEMA)
+            self.outputs.tables.tracks.keep = self.counted.add
+            staging = self.outputs.staging
+            for i, cam in enumerate(self.cams.all):
+                if opts.config.offline_stitch or opts.config.backfill:  # held: stitched, backfills placed
+                    cam.held = HeldTracks(staging / f".tracks-{i}.spool", cam.row)
+                cam.spool_keyframes(staging / f".keyframes-{i}.spool")
             self._loop()
+            for cam in self.cams.all:  # the forward pass is over: no more loop closures
+                cam.close_keyframes()
             self._write_held()
             t0 = time.perf_counter()
             self.outputs.commit()
@@ -135,6 +143,9 @@ class _Run:
         except BaseException:
             self.outputs.abort()
             raise
+        finally:
+            for cam in self.cams.all:
+                cam.close_keyframes()
         return summary
 
     def _loop(self) -> None:
@@ -270,7 +281,7 @@ class _Run:
 
     def _count(self, summary: ProcessSummary) -> None:
         """The counting stage: bunches.parquet and yield.parquet from the finished tracks table."""
-        tracks = counted_boxes(self.outputs.tables.tracks.path)  # its matched boxes: about half the table
+        tracks = self.counted.table()  # the matched boxes of tracks.parquet: about half the table
         merged: dict[str, dict[int, list[int]]] = {}
         for cam in self.cams.all:
             if cam.stitched is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -89,11 +90,16 @@ class TableWriter:
         path: Final path.
         schema: The table's schema.
         rows_per_group: Rows buffered before a row group is written (bounds memory).
+
+    Attributes:
+        keep: Called with every batch as it is written (None: nothing is told), for a reader of the rows
+            that would otherwise read the file back.
     """
 
     def __init__(self, path: Path, schema: pa.Schema, rows_per_group: int = 16384) -> None:
         self.path = path
         self.schema = schema
+        self.keep: Callable[[pa.RecordBatch], None] | None = None
         self.rows = 0
         self._limit = rows_per_group
         self._cols: dict[str, list[Any]] = {name: [] for name in schema.names}
@@ -120,8 +126,10 @@ class TableWriter:
     def _flush(self) -> None:
         if self._writer is None or not self._cols[self.schema.names[0]]:
             return
-        batch = pa.RecordBatch.from_pydict(self._cols, schema=self.schema)
-        self._writer.write_batch(finite_table(batch))
+        batch = finite_table(pa.RecordBatch.from_pydict(self._cols, schema=self.schema))
+        self._writer.write_batch(batch)
+        if self.keep is not None:
+            self.keep(batch)
         self._cols = {name: [] for name in self.schema.names}
 
     def commit(self) -> None:
@@ -161,7 +169,8 @@ class TrackTables:
         self.recording = recording
         self.tracks = TableWriter(out_dir / "tracks.parquet", TRACKS_SCHEMA)
         self.detections = TableWriter(out_dir / "detections.parquet", DETECTIONS_SCHEMA)
-        self.motion = TableWriter(out_dir / "motion.parquet", MOTION_SCHEMA)
+        # one row a frame, of Python values until written: a row group every 2048 frames (about a minute)
+        self.motion = TableWriter(out_dir / "motion.parquet", MOTION_SCHEMA, rows_per_group=2048)
 
     @property
     def writers(self) -> list[TableWriter]:

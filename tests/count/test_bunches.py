@@ -369,3 +369,29 @@ def test_counted_boxes_are_the_matched_rows_in_order_and_count_the_same(
     counted = count_walk(read, recording="rec", timeline=timeline)
     assert counted.bunches.equals(count_walk(whole, recording="rec", timeline=timeline).bunches)
     assert counted.bunches.num_rows == len({r["track_id"] for r in rows if r["state"] == "matched"})
+
+
+def test_the_boxes_gathered_as_the_table_is_written_are_those_read_back(tmp_path: Path) -> None:
+    from agrisort_logs.count import CountedBoxes, counted_boxes
+    from agrisort_logs.write.tables import TableWriter
+
+    rng = np.random.default_rng(5)
+    rows = []
+    for frame in range(90):
+        for tid in (1 + frame // 25, 9):
+            state = "matched" if rng.random() < 0.5 else "coasting"
+            rows.append(box(tid, frame, score=float(rng.uniform(0.3, 0.9)), state=state))
+    rows[4]["row_x"] = float("nan")  # made null on the way to the file: the gathered rows too
+    rows[7]["depth_m"] = float("inf")
+    writer = TableWriter(tmp_path / "tracks.parquet", TRACKS_SCHEMA, rows_per_group=13)
+    gathered = CountedBoxes(TRACKS_SCHEMA)
+    writer.keep = gathered.add
+    t = table(rows, TRACKS_SCHEMA)
+    for start in range(0, len(rows), 10):
+        part = t.slice(start, 10).to_pydict()
+        writer.append(**part)
+    writer.commit()
+    read = counted_boxes(tmp_path / "tracks.parquet")
+    assert read.num_rows == sum(r["state"] == "matched" for r in rows) > 0
+    assert gathered.table().equals(read)
+    assert CountedBoxes(TRACKS_SCHEMA).table().num_rows == 0

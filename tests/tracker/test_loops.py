@@ -12,74 +12,11 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
+from loopwalk import SEEN, SPACING, H, W, count_walk, walk_out_and_back
 
-from tracker import AgriSORT, Closure, LoopCloser, RowFrame, TrackerConfig, align_poses, stitch
+from tracker import AgriSORT, Closure, KeyframeData, LoopCloser, MemoryKeyframes, TrackerConfig, align_poses
 from tracker.errors import ConfigError
 from tracker.loops import Correction, corrected_centres
-
-W, H = 640, 360
-SPACING = 150.0
-BUNCH = (70.0, 110.0)
-STEP = 12.0  # pixels per frame along the row
-OUT = 120  # frames out; as many back
-N_BUNCHES = 16  # in the row; the walk sees SEEN of them whole
-SEEN = int((STEP * (OUT - 1) + W - 200 - BUNCH[0]) // SPACING) + 1
-
-
-def _scene(seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """A textured canopy panorama with ``N_BUNCHES`` identical bunches every ``SPACING`` px; their boxes."""
-    rng = np.random.default_rng(seed)
-    pano_w = int(W + STEP * OUT + 200)
-    coarse = cv2.resize(rng.normal(0, 1, (H // 16 + 2, pano_w // 16 + 2)).astype(np.float32), (pano_w, H))
-    fine = cv2.GaussianBlur(rng.normal(0, 1, (H, pano_w)).astype(np.float32), (0, 0), 1.2)
-    grey = np.clip(100 + 30 * coarse + 45 * fine, 0, 255).astype(np.uint8)
-    pano = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
-    xs = 200 + SPACING * np.arange(N_BUNCHES)
-    top = np.full(N_BUNCHES, 120.0)
-    boxes = np.column_stack([xs, top, xs + BUNCH[0], top + BUNCH[1]])
-    for x1, y1, x2, y2 in boxes:  # every bunch the same purple ellipse
-        cv2.ellipse(pano, (int((x1 + x2) / 2), int((y1 + y2) / 2)), (35, 55), 0, 0, 360, (110, 40, 90), -1)
-    return pano, boxes
-
-
-def _walk(config: TrackerConfig, drift_px: float) -> tuple[AgriSORT, list[np.ndarray], list[tuple]]:
-    """Out and back along the row; on the way back the given motion drifts by ``drift_px`` in all.
-
-    Returns the tracker, each frame's given motion and every matched box (frame, id, box).
-    """
-    pano, world = _scene()
-    tracker = AgriSORT(config)
-    xs = np.concatenate([np.arange(OUT) * STEP, (OUT - 1 - np.arange(OUT)) * STEP])
-    motions, matched = [], []
-    for k, x in enumerate(xs):
-        frame = np.ascontiguousarray(pano[:, int(x) : int(x) + W])
-        truth = np.eye(3)
-        if k:
-            truth[0, 2] = xs[k - 1] - x  # the image moves against the camera
-        given = truth.copy()
-        if k >= OUT:
-            given[0, 2] += drift_px / OUT
-        boxes = world - [x, 0, x, 0]
-        seen = (boxes[:, 0] >= 0) & (boxes[:, 2] <= W)
-        t = tracker.update(boxes[seen], np.full(int(seen.sum()), 0.9), frame, timestamp=k / 15, motion=given)
-        motions.append(given)
-        for i, box, c in zip(t.ids, t.boxes, t.coasting, strict=True):
-            if not c:
-                matched.append((k, int(i), box))
-        matched.extend((b.frame_index, b.track_id, b.box) for b in t.backfill)
-    return tracker, motions, matched
-
-
-def _count(tracker: AgriSORT, motions: list[np.ndarray], matched: list[tuple], align: bool) -> int:
-    row = RowFrame()
-    for m in motions:
-        row.add(m, (W, H))
-    if align:
-        row.align(tracker.closures)
-    frames = np.array([f for f, _, _ in matched])
-    ids = np.array([i for _, i, _ in matched])
-    boxes = np.array([b for _, _, b in matched])
-    return stitch(frames, ids, boxes, row).tracks_after
 
 
 @pytest.fixture(scope="module")
@@ -88,25 +25,25 @@ def default() -> TrackerConfig:
 
 
 def test_a_drift_of_one_bunch_spacing_does_not_change_the_count(default: TrackerConfig) -> None:
-    tracker, motions, matched = _walk(default, drift_px=SPACING)
+    tracker, motions, matched = walk_out_and_back(default, drift_px=SPACING)
     assert tracker.loops is not None and tracker.loops.stats.accepted >= 1
     for c in tracker.closures:  # each closure is the true keyframe -> frame shift (a pure translation)
         assert abs(c.matrix[0, 0] - 1) < 0.01 and abs(c.matrix[1, 1] - 1) < 0.01
-    assert _count(tracker, motions, matched, align=True) == SEEN == 12
+    assert count_walk(tracker, motions, matched, align=True) == SEEN == 12
     assert tracker.track_count == SEEN  # the forward pass itself gave no bunch a second id
 
 
 def test_the_same_walk_without_the_image_counts_wrong(default: TrackerConfig) -> None:
     """The case the test above guards: without loop closures the shift of one spacing changes the count."""
     old = replace(default, loop_closure=False)
-    tracker, motions, matched = _walk(old, drift_px=SPACING)
-    assert _count(tracker, motions, matched, align=False) != SEEN
+    tracker, motions, matched = walk_out_and_back(old, drift_px=SPACING)
+    assert count_walk(tracker, motions, matched, align=False) != SEEN
 
 
 @pytest.mark.slow
 def test_no_drift_no_harm(default: TrackerConfig) -> None:
-    tracker, motions, matched = _walk(default, drift_px=0.0)
-    assert _count(tracker, motions, matched, align=True) == SEEN
+    tracker, motions, matched = walk_out_and_back(default, drift_px=0.0)
+    assert count_walk(tracker, motions, matched, align=True) == SEEN
     for c in tracker.closures:
         assert c.correction_px < 3.0
 
@@ -196,3 +133,78 @@ def test_a_long_walk_is_solved_on_every_stride_th_frame() -> None:
         return max(abs((p[0, 2] - poses[2999 - t][0, 2]) - (x[t] - x[2999 - t])) for t, p in enumerate(poses))
 
     assert loop_error(chained) > 70.0 and loop_error(out.poses) < 6.0  # the turn itself has no closure
+
+
+class _CopyingStore:
+    """A keyframe store that keeps bytes only (as a file would) and counts its reads."""
+
+    def __init__(self) -> None:
+        self.kept: dict[int, tuple[bytes, bytes, bytes, int]] = {}
+        self.reads = 0
+        self.discarded = 0
+
+    def put(self, data: KeyframeData) -> int:
+        handle = len(self.kept) + self.discarded
+        self.kept[handle] = (
+            data.points.tobytes(),
+            data.descriptors.tobytes(),
+            data.thumb.tobytes(),
+            data.descriptors.shape[1],
+        )
+        return handle
+
+    def get(self, handle: int) -> KeyframeData:
+        self.reads += 1
+        points, desc, thumb, width = self.kept[handle]
+        return KeyframeData(
+            np.frombuffer(points, np.float32).reshape(-1, 2),
+            np.frombuffer(desc, np.uint8).reshape(-1, width),
+            np.frombuffer(thumb, np.uint8),
+        )
+
+    def discard(self, handle: int) -> None:
+        del self.kept[handle]
+        self.discarded += 1
+
+    def clear(self) -> None:
+        self.kept.clear()
+
+    @property
+    def nbytes(self) -> int:
+        return 0
+
+
+def test_keyframes_kept_in_another_store_give_the_same_closures(default: TrackerConfig) -> None:
+    mine, motions, _ = walk_out_and_back(default, drift_px=SPACING)
+    store = _CopyingStore()
+    other, _, matched_other = walk_out_and_back(default, drift_px=SPACING, store=store)
+    assert mine.loops is not None and other.loops is not None
+    assert store.reads == other.loops.stats.proposed > 0  # every registration read its keyframe back
+    assert len(store.kept) == other.loops.stats.keyframes > 0
+    assert other.loops.keyframe_bytes < mine.loops.keyframe_bytes / 10  # nothing of the images in memory
+    assert [(c.keyframe, c.frame) for c in other.closures] == [(c.keyframe, c.frame) for c in mine.closures]
+    for a, b in zip(other.closures, mine.closures, strict=True):
+        assert np.array_equal(a.matrix, b.matrix)
+    assert count_walk(other, motions, matched_other, align=True) == SEEN
+
+
+def test_the_store_changes_only_before_the_first_keyframe(default: TrackerConfig) -> None:
+    tracker, _, _ = walk_out_and_back(default, drift_px=0.0)
+    assert tracker.loops is not None
+    with pytest.raises(ValueError, match="before the first keyframe"):
+        tracker.loops.use_store(MemoryKeyframes())
+    closures = list(tracker.closures)
+    tracker.loops.release_keyframes()  # the walk is over: the keyframes go, the closures stay
+    assert tracker.loops.keyframe_bytes == 0 and tracker.closures == closures
+    tracker.loops.use_store(MemoryKeyframes())
+
+
+def test_capped_keyframes_leave_the_store() -> None:
+    store = _CopyingStore()
+    loops = LoopCloser(spacing=0.05, max_keyframes=3, store=store)
+    rng = np.random.default_rng(1)
+    image = np.clip(cv2.GaussianBlur(rng.normal(128, 60, (360, 640)), (0, 0), 1.5), 0, 255).astype(np.uint8)
+    for k in range(8):
+        loops.advance(_shift(-40.0) if k else np.eye(3), 0.1, (W, H))
+        loops.check(lambda: (image, 1.0))
+    assert loops.stats.keyframes == 3 and len(store.kept) == 3 and store.discarded > 0
