@@ -178,7 +178,9 @@ class _Tracklet:
     first: int
     last: int
     position: FloatArray  # median row-frame [xc, yc, w, h] of its whole boxes (of all, where none is)
-    frames: set[int]
+    frames: NDArray[
+        np.int64
+    ]  # its frames, sorted, distinct (an array: a set per tracklet costs ~100 B a box)
     cut: bool  # every box touched the image border: position and size are those of a part
 
 
@@ -197,10 +199,17 @@ def _tracklets(
         whole = sel[~border[sel]]
         fs = frames[sel]
         position = np.median(positions[whole if len(whole) else sel], axis=0)
-        out.append(
-            _Tracklet(int(tid), int(fs.min()), int(fs.max()), position, set(fs.tolist()), not len(whole))
-        )
+        out.append(_Tracklet(int(tid), int(fs.min()), int(fs.max()), position, np.unique(fs), not len(whole)))
     return out
+
+
+def _share(a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
+    """Whether two sorted arrays of distinct frames have a frame in common."""
+    if not len(a) or not len(b) or a[-1] < b[0] or b[-1] < a[0]:
+        return False
+    small, big = (a, b) if len(a) <= len(b) else (b, a)
+    at = np.minimum(np.searchsorted(big, small), len(big) - 1)
+    return bool(np.any(big[at] == small))
 
 
 def _iou(a: FloatArray, b: FloatArray) -> float:
@@ -272,7 +281,7 @@ def _candidates(
                 continue
             # alive at the same time: never matched in one frame, and (seen without drift between them)
             # their boxes must overlap as a track and its detection do
-            if tracklets[a].frames & tracklets[b].frames or (
+            if _share(tracklets[a].frames, tracklets[b].frames) or (
                 not part[i, j] and _iou(pos[a], pos[b]) < overlap_iou
             ):
                 keep[k] = False
@@ -365,7 +374,7 @@ def stitch(
     n = len(tracklets)
     src, dst, dist = _candidates(tracklets, max_distance, max_size_ratio, overlap_iou)
     parent = list(range(n))
-    members = {i: set(t.frames) for i, t in enumerate(tracklets)}
+    members = {i: t.frames for i, t in enumerate(tracklets)}  # a chain's frames (merged: a new array)
 
     def root(i: int) -> int:
         while parent[i] != i:
@@ -376,10 +385,10 @@ def stitch(
     merges = []
     for d, a, b in links:
         ra, rb = root(a), root(b)
-        if ra == rb or members[ra] & members[rb]:  # never two boxes of one bunch in one frame
+        if ra == rb or _share(members[ra], members[rb]):  # never two boxes of one bunch in one frame
             continue
         parent[rb] = ra
-        members[ra] |= members.pop(rb)
+        members[ra] = np.union1d(members[ra], members.pop(rb))
         merges.append(Merge(tracklets[ra].id, tracklets[b].id, d, tracklets[b].first - tracklets[a].last))
     final = {t.id: tracklets[root(i)].id for i, t in enumerate(tracklets)}
     return StitchResult(final, merges, n, len(set(final.values())))

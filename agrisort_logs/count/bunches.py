@@ -117,6 +117,14 @@ def _cast(column: pa.ChunkedArray, name: str, kind: pa.DataType, error: type[Exc
         raise error(f"column {name} holds {column.type}, expected {kind}") from err
 
 
+def _tracks_column(tracks: pa.Table, name: str, kind: pa.DataType) -> pa.ChunkedArray:
+    """A tracks table's column as ``kind``; a float column stays as it is (:func:`_floats` widens it)."""
+    column = tracks.column(name)
+    if pa.types.is_floating(column.type) and pa.types.is_floating(kind):
+        return column  # no float64 copy of every float32 column here
+    return _cast(column, name, kind, TracksTableError)
+
+
 def _matched_columns(tracks: pa.Table) -> dict[str, pa.ChunkedArray]:
     """The columns used, cast, restricted to matched boxes; an absent optional column is all-null."""
     missing = [name for name in _REQUIRED if name not in tracks.column_names]
@@ -125,25 +133,25 @@ def _matched_columns(tracks: pa.Table) -> dict[str, pa.ChunkedArray]:
             f"the tracks table lacks column(s) {', '.join(missing)}; give a tracks.parquet written by "
             "agrisort-logs process"
         )
-    cols = {
-        name: _cast(tracks.column(name), name, kind, TracksTableError) for name, kind in _REQUIRED.items()
-    }
+    cols = {name: _tracks_column(tracks, name, kind) for name, kind in _REQUIRED.items()}
     for name in _NOT_NULL:
         if cols[name].null_count:
             raise TracksTableError(f"column {name} of the tracks table has {cols[name].null_count} null(s)")
     n = tracks.num_rows
     for name, kind in _OPTIONAL.items():
         if name in tracks.column_names:
-            cols[name] = _cast(tracks.column(name), name, kind, TracksTableError)
+            cols[name] = _tracks_column(tracks, name, kind)
         else:
             cols[name] = pa.chunked_array([pa.nulls(n, kind)], type=kind)
     keep = pc.equal(cols["state"], "matched")
+    if n and pc.all(keep).as_py():  # only matched boxes (what process gives): nothing to copy
+        return cols
     return {name: col.filter(keep) for name, col in cols.items()}
 
 
 def _floats(col: pa.ChunkedArray) -> FloatArray:
     """float64 values with NaN for nulls."""
-    return np.asarray(col.fill_null(np.nan).to_numpy(), dtype=np.float64)
+    return np.asarray(col.to_numpy(), dtype=np.float64)
 
 
 def _ints(col: pa.ChunkedArray) -> IntArray:
@@ -180,16 +188,39 @@ def _group_best(g: IntArray, score: FloatArray, n: int, eligible: NDArray[np.boo
 
 def _box_rows(
     cols: dict[str, pa.ChunkedArray], row_map: RowMap | None, tolerance_m: float
-) -> tuple[list[str | None], FloatArray, FloatArray]:
-    """Each box's row (the row map's at its position where both are known, else its row_id), lat, lon."""
-    rows: list[str | None] = cols["row_id"].to_pylist()
+) -> tuple[IntArray, list[str], FloatArray, FloatArray]:
+    """Each box's row (the row map's at its position where both are known, else its row_id), lat, lon.
+
+    The rows come as codes into a list of names (-1: none), not as one Python string per box.
+    """
+    encoded = cols["row_id"].combine_chunks().dictionary_encode()
+    codes = np.asarray(encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False), np.int64)
+    names: list[str] = encoded.dictionary.to_pylist()
     lat, lon = _floats(cols["latitude"]), _floats(cols["longitude"])
     known = np.flatnonzero(~np.isnan(lat) & ~np.isnan(lon))
     if row_map is not None and len(known):
         assigned, _, _ = row_map.assign(lat[known], lon[known], tolerance_m)
-        for i, row in zip(known.tolist(), assigned, strict=True):
-            rows[i] = row
-    return rows, lat, lon
+        code_of = {name: i for i, name in enumerate(names)}
+        for name in assigned:
+            if name is not None and name not in code_of:
+                code_of[name] = len(names)
+                names.append(name)
+        codes[known] = [-1 if name is None else code_of[name] for name in assigned]
+    return codes, names, lat, lon
+
+
+def _spanned(g: IntArray, rows: IntArray, names: list[str], n: int) -> list[list[str]]:
+    """Each group's distinct rows, in the order its boxes (sorted by time in a group) first have them."""
+    out: list[list[str]] = [[] for _ in range(n)]
+    have = np.flatnonzero(rows >= 0)
+    if not len(have):
+        return out
+    key = g[have] * (len(names) + 1) + rows[have]
+    _, first = np.unique(key, return_index=True)
+    firsts = have[np.sort(first)]  # each (group, row)'s first box, in box order
+    for group, code in zip(g[firsts].tolist(), rows[firsts].tolist(), strict=True):
+        out[group].append(names[code])
+    return out
 
 
 def _f32(values: FloatArray) -> pa.Array:
@@ -252,21 +283,19 @@ def build_bunches(
     ends = np.append(starts[1:], n_boxes) - 1
 
     score = _floats(cols["score"])[order]
-    box_rows, lat, lon = _box_rows(cols, row_map, gnss_tolerance_m)
-    rows = [box_rows[i] for i in order.tolist()]
+    box_rows, names, lat, lon = _box_rows(cols, row_map, gnss_tolerance_m)
+    rows = box_rows[order]
     lat, lon = lat[order], lon[order]
     best = _group_best(g, score, n, np.ones(n_boxes, dtype=bool))
-    has_row = np.array([r is not None for r in rows], dtype=bool)
+    has_row = rows >= 0
     best_with_row = _group_best(g, score, n, has_row)
 
-    spanned: list[list[str]] = [[] for _ in range(n)]
-    for i in np.flatnonzero(has_row).tolist():
-        row = rows[i]
-        if row is not None and row not in spanned[g[i]]:
-            spanned[g[i]].append(row)
+    spanned = _spanned(g, rows, names, n)
+    best_row = rows[best]
+    with_row = np.where(best_with_row >= 0, rows[np.maximum(best_with_row, 0)], -1)
     row_id = [
-        rows[b] if rows[b] is not None else (rows[w] if w >= 0 else None)
-        for b, w in zip(best.tolist(), best_with_row.tolist(), strict=True)
+        names[r] if r >= 0 else (names[w] if w >= 0 else None)
+        for r, w in zip(best_row.tolist(), with_row.tolist(), strict=True)
     ]
     frames_seen = np.unique(np.stack([g, frame]), axis=1)[0]
     sc = np.where(np.isnan(score), 0.0, score)
@@ -276,7 +305,7 @@ def build_bunches(
     )
     track_ids = tid[starts]
     merged = merged_from or {}
-    box = {k: _floats(cols[k])[order][best] for k in ("x", "y", "w", "h")}
+    box = {k: _floats(cols[k])[order[best]] for k in ("x", "y", "w", "h")}
 
     def median(name: str) -> pa.Array:
         return _f32(_group_median(g, _floats(cols[name])[order], n))

@@ -133,7 +133,8 @@ def count_walk(
     topics = pc.unique(placed.column("image_topic")).to_pylist() if placed.num_rows else []
     parts = []
     for topic in sorted(t for t in topics if t is not None):
-        mine = placed.filter(pc.equal(placed.column("image_topic"), topic))
+        one = len(topics) == 1  # every box is this camera's: no copy
+        mine = placed if one else placed.filter(pc.equal(placed.column("image_topic"), topic))
         part = build_bunches(
             mine,
             recording=recording,
