@@ -111,9 +111,13 @@ class AgriSORT(Registration, Tracker):
         return self._frame_index
 
     def _motion(
-        self, frame: NDArray[np.uint8] | None, motion: FloatArray | None, scale: float = 1.0
+        self,
+        frame: NDArray[np.uint8] | None,
+        motion: FloatArray | None,
+        scale: float = 1.0,
+        estimated: CameraMotion | None = None,
     ) -> tuple[CameraMotion, MotionSource]:
-        """The camera motion of this frame: given, estimated on ``frame``, or a fallback."""
+        """The camera motion of this frame: given, estimated on ``frame`` (or ahead), or a fallback."""
         if motion is not None:
             m = np.asarray(motion, dtype=np.float64)
             if m.shape == (2, 3):
@@ -125,7 +129,7 @@ class AgriSORT(Registration, Tracker):
             return CameraMotion(m, True, "given"), "given"
         if frame is None:
             return CameraMotion.identity("no frame"), "none"
-        est = self.estimator.estimate(frame)
+        est = estimated if estimated is not None else self.estimator.estimate(frame)
         if est.ok and scale != 1.0:
             # the frame was decoded smaller than the image the boxes refer to
             s = np.diag([scale, scale, 1.0])
@@ -157,6 +161,7 @@ class AgriSORT(Registration, Tracker):
         timestamp: float | None = None,
         motion: FloatArray | None = None,
         image_size: tuple[int, int] | None = None,
+        estimated: CameraMotion | None = None,
     ) -> Tracks:
         """Advance by one frame.
 
@@ -170,13 +175,17 @@ class AgriSORT(Registration, Tracker):
             image_size: (width, height) of the image the boxes refer to, for clipping and
                 visibility. Needed when no frame is given; when the frame is smaller (decoded at
                 a reduced size, say), the motion estimated on it is scaled up to these pixels.
+            estimated: What this tracker's own ``estimator.estimate(frame)`` returned for this
+                frame, called ahead by the caller (on another thread, while the previous frame was
+                tracked; every frame in order, none twice): the frame is not estimated again. It
+                is used as the estimate would be (scaled, counted, fallen back from).
 
         Returns:
             The tracks reported in this frame.
         """
         dets, scale, size = frame_input(boxes, scores, frame, image_size, self._size, self.config.min_score)
         self._size = size
-        frame_index, dt, cam, source = self._predict(frame, motion, scale, timestamp)
+        frame_index, dt, cam, source = self._predict(frame, motion, scale, timestamp, estimated)
         match_det, det_free = self._associate(dets)
         track_det = self._apply_matches(match_det, dets, dt)
         track_det = self._spawn(det_free, dets, track_det, dt)
@@ -184,7 +193,12 @@ class AgriSORT(Registration, Tracker):
         return self._report(frame_index, track_det, cam, source, backfill)
 
     def _predict(
-        self, frame: Image | None, motion: FloatArray | None, scale: float, timestamp: float | None
+        self,
+        frame: Image | None,
+        motion: FloatArray | None,
+        scale: float,
+        timestamp: float | None,
+        estimated: CameraMotion | None = None,
     ) -> tuple[int, float, CameraMotion, MotionSource]:
         """Find the time step and the camera motion, and carry every track into this frame.
 
@@ -192,7 +206,7 @@ class AgriSORT(Registration, Tracker):
             This frame's index, the time step in seconds, the camera motion and its source.
         """
         dt = self._dt(timestamp)
-        cam, source = self._motion(frame, motion, scale)
+        cam, source = self._motion(frame, motion, scale, estimated)
         frame_index = self._frame_index
         self._frame_index += 1
         self._kf.predict(cam.matrix, dt, self.config.predict_size)

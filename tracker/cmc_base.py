@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import deque
 from dataclasses import dataclass
 
 import cv2
@@ -66,6 +67,10 @@ class CameraMotion:
         return CameraMotion(np.eye(3), False, reason, 0)
 
 
+_PREPARED_KEPT = 4
+"""Frames whose grey working image an estimator keeps for :meth:`MotionEstimator.prepared`."""
+
+
 class MotionEstimator(ABC):
     """Base class: feed frames in order with :meth:`estimate`; :meth:`reset` starts over.
 
@@ -95,11 +100,13 @@ class MotionEstimator(ABC):
         self.ransac_px = float(ransac_px)
         self.overexposed = float(overexposed)
         self._scale = 1.0
-        self._prepared: tuple[Image, Image] | None = None  # the last frame estimate() saw, its grey image
+        # the last few frames estimate() saw and their grey images (a caller that estimates ahead on
+        # another thread asks for a frame or two back)
+        self._prepared: deque[tuple[Image, Image]] = deque(maxlen=_PREPARED_KEPT)
 
     def reset(self) -> None:
         """Forget the previous frame."""
-        self._prepared = None
+        self._prepared.clear()
         self._reset_state()
 
     @abstractmethod
@@ -117,22 +124,26 @@ class MotionEstimator(ABC):
         Returns:
             The grey image at the working resolution.
         """
+        gray, self._scale = self._gray(frame)
+        return gray
+
+    def _gray(self, frame: Image) -> tuple[Image, float]:
+        """The grey working image and its scale (working pixels per frame pixel); changes no state."""
         check_frame(frame)
         w = frame.shape[1]
         small = frame
+        scale = 1.0
         if self.work_width and w > self.work_width:
             # shrinking first and converting the small image is cheaper than the other way round
-            self._scale = self.work_width / w
-            h = max(1, round(frame.shape[0] * self._scale))
+            scale = self.work_width / w
+            h = max(1, round(frame.shape[0] * scale))
             small = np.asarray(
                 cv2.resize(frame, (self.work_width, h), interpolation=cv2.INTER_AREA), np.uint8
             )
-        else:
-            self._scale = 1.0
         if small.ndim == 3:
             code = cv2.COLOR_BGR2GRAY if small.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
             small = np.asarray(cv2.cvtColor(small, code), np.uint8)
-        return np.ascontiguousarray(small)
+        return np.ascontiguousarray(small), scale
 
     def estimate(self, frame: Image) -> CameraMotion:
         """Estimate the motion from the previous frame to ``frame``.
@@ -141,18 +152,19 @@ class MotionEstimator(ABC):
         with reason ``FIRST_FRAME`` ("first frame").
         """
         gray = self.prepare(frame)
-        self._prepared = (frame, gray)
+        self._prepared.append((frame, gray))
         return self._to_full(self._estimate_gray(gray))
 
     def prepared(self, frame: Image) -> Image:
-        """The grey working image of ``frame``: the one :meth:`estimate` last made, if of this very array.
+        """The grey working image of ``frame``: one :meth:`estimate` made lately, if of this very array.
 
-        Loop closing needs the frame's grey image too; on the frame just estimated it is not made twice.
+        Loop closing needs the frame's grey image too; on a frame just estimated (or one of the few
+        before it, where the motion is estimated ahead) it is not made twice. Changes no state.
         """
-        last = self._prepared
-        if last is not None and last[0] is frame:
-            return last[1]
-        return self.prepare(frame)
+        for seen, gray in reversed(list(self._prepared)):  # a copy: another thread may append
+            if seen is frame:
+                return gray
+        return self._gray(frame)[0]
 
     def _to_full(self, motion: CameraMotion) -> CameraMotion:
         if not motion.ok or self._scale == 1.0:

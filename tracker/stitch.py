@@ -220,7 +220,7 @@ def _iou(a: FloatArray, b: FloatArray) -> float:
     return float(inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-9))
 
 
-_BLOCK = 256  # tracklets whose candidate links are tested at once, against those within reach: no n x n array
+_BLOCK = 64  # tracklets tested at once against those within reach (27000 frames: +25 MB at 64, +80 at 256)
 
 
 def _candidates(

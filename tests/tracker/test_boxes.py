@@ -13,18 +13,10 @@ from tracker.boxes import FloatArray
 Convert = Callable[[FloatArray], FloatArray]
 
 CASES = [
-    pytest.param(
-        xywh_to_xyxy, [[10.0, 20.0, 30.0, 40.0]], [[10.0, 20.0, 40.0, 60.0]], id="xywh_to_xyxy"
-    ),
-    pytest.param(
-        xyxy_to_xywh, [[10.0, 20.0, 40.0, 60.0]], [[10.0, 20.0, 30.0, 40.0]], id="xyxy_to_xywh"
-    ),
-    pytest.param(
-        xyxy_to_cxcywh, [[10.0, 20.0, 40.0, 60.0]], [[25.0, 40.0, 30.0, 40.0]], id="xyxy_to_cxcywh"
-    ),
-    pytest.param(
-        cxcywh_to_xyxy, [[25.0, 40.0, 30.0, 40.0]], [[10.0, 20.0, 40.0, 60.0]], id="cxcywh_to_xyxy"
-    ),
+    pytest.param(xywh_to_xyxy, [[10.0, 20.0, 30.0, 40.0]], [[10.0, 20.0, 40.0, 60.0]], id="xywh_to_xyxy"),
+    pytest.param(xyxy_to_xywh, [[10.0, 20.0, 40.0, 60.0]], [[10.0, 20.0, 30.0, 40.0]], id="xyxy_to_xywh"),
+    pytest.param(xyxy_to_cxcywh, [[10.0, 20.0, 40.0, 60.0]], [[25.0, 40.0, 30.0, 40.0]], id="xyxy_to_cxcywh"),
+    pytest.param(cxcywh_to_xyxy, [[25.0, 40.0, 30.0, 40.0]], [[10.0, 20.0, 40.0, 60.0]], id="cxcywh_to_xyxy"),
     pytest.param(
         xyxy_to_cxcywh, [[0.0, 0.0, 1.0, 3.0]], [[0.5, 1.5, 1.0, 3.0]], id="xyxy_to_cxcywh-odd-size"
     ),

@@ -356,3 +356,21 @@ def test_real_consecutive_frames_are_aligned_by_the_estimate(seq: str) -> None:
         h, w = cur.shape
         aligned = cv2.warpAffine(prev, motion.matrix[:2], (w, h))
         assert central_mad(aligned, cur) < central_mad(prev, cur), f"frame {k}"
+
+
+def test_prepared_finds_a_frame_estimated_a_few_frames_back_and_changes_nothing(texture: np.ndarray) -> None:
+    """Where the motion is estimated ahead on another thread, loop closing asks for an earlier frame."""
+    frames = [warp(texture, translation(-3.0 * k, 1.0 * k)) for k in range(6)]
+    est = make_estimator("lk-affine", work_width=320)
+    plain = make_estimator("lk-affine", work_width=320)
+    greys = []
+    for f in frames[:4]:
+        est.estimate(f)
+        greys.append(est.prepared(f))
+        plain.estimate(f)
+    assert est.prepared(frames[1]) is greys[1]  # three frames back: still the image estimate() made
+    small = cv2.resize(frames[5], (160, 90))
+    np.testing.assert_array_equal(est.prepared(small), est.prepare(small))  # made, not found
+    est.prepared(small)  # a frame of another size: the estimator's own scale stays as it was
+    for f in frames[4:]:
+        np.testing.assert_array_equal(est.estimate(f).matrix, plain.estimate(f).matrix)

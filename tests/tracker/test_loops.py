@@ -12,7 +12,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
-from loopwalk import SEEN, SPACING, H, W, count_walk, walk_out_and_back
+from loopwalk import OUT, SEEN, SPACING, STEP, H, W, count_walk, scene, walk_out_and_back
 
 from tracker import AgriSORT, Closure, KeyframeData, LoopCloser, MemoryKeyframes, TrackerConfig, align_poses
 from tracker.errors import ConfigError
@@ -208,3 +208,27 @@ def test_capped_keyframes_leave_the_store() -> None:
         loops.advance(_shift(-40.0) if k else np.eye(3), 0.1, (W, H))
         loops.check(lambda: (image, 1.0))
     assert loops.stats.keyframes == 3 and len(store.kept) == 3 and store.discarded > 0
+
+
+def test_motion_estimated_ahead_tracks_and_closes_loops_as_the_tracker_itself(default: TrackerConfig) -> None:
+    """The caller may run the tracker's own estimator ahead (another thread): the same tracks, the same
+    closures, though loop closing then finds few of the frames' grey images made already."""
+    pano, world = scene()
+    xs = np.concatenate([np.arange(OUT) * STEP, (OUT - 1 - np.arange(OUT)) * STEP])
+    frames = [np.ascontiguousarray(pano[:, int(x) : int(x) + W]) for x in xs]
+    mine, ahead = AgriSORT(default), AgriSORT(default)
+    estimates = [ahead.estimator.estimate(f) for f in frames]  # all of them first: far ahead
+    for k, (x, frame) in enumerate(zip(xs, frames, strict=True)):
+        boxes = world - [x, 0, x, 0]
+        seen = (boxes[:, 0] >= 0) & (boxes[:, 2] <= W)
+        args = (boxes[seen], np.full(int(seen.sum()), 0.9), frame)
+        a = mine.update(*args, timestamp=k / 15)
+        b = ahead.update(*args, timestamp=k / 15, estimated=estimates[k])
+        assert a.motion_source == b.motion_source
+        np.testing.assert_array_equal(a.motion.matrix, b.motion.matrix)
+        np.testing.assert_array_equal(a.ids, b.ids)
+        np.testing.assert_array_equal(a.boxes, b.boxes)
+    assert mine.loops is not None and ahead.loops is not None and mine.loops.stats.keyframes > 2
+    assert mine.loops.stats.proposed > 0 and mine.loops.stats.accepted == ahead.loops.stats.accepted
+    assert [(c.keyframe, c.frame) for c in mine.closures] == [(c.keyframe, c.frame) for c in ahead.closures]
+    assert mine.motion_failures == ahead.motion_failures
