@@ -397,7 +397,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, r in results.items():
         print(_row(name, r))
-    keys = ["read_copy", "deserialise", "decode", "decode_wait", "track", "write", "total"]
+    keys = ["read_copy", "deserialise", "decode", "motion", "decode_wait", "track", "write", "total"]
     print("\n### process timings (summary.json timings_s; ms per frame in brackets)\n")
     print("| case | " + " | ".join(keys) + " |")
     print("|---|" + "---|" * len(keys))
@@ -411,8 +411,9 @@ def main() -> None:
             + " |"
         )
     print(
-        "\ndecode runs on a worker thread, overlapping the main thread; decode_wait is the main thread's "
-        "wait for it. read_copy: reading and copying every message into annotated.mcap.\n"
+        "\ndecode runs on a worker thread and the camera motion (motion) on another, overlapping the main "
+        "thread; decode_wait is the main thread's wait for them. read_copy: reading and copying every "
+        "message into annotated.mcap.\n"
     )
     print(f"benchmark wall time {total:.0f} s (building the recordings included when they were missing)")
     if args.json:

@@ -100,3 +100,48 @@ def corrected_centres(centres: FloatArray, since_s: FloatArray, correction: Corr
     share = np.clip(np.asarray(since_s, np.float64) / correction.span_s, 0.0, 1.0)
     out: FloatArray = c + share[:, None] * (apply_transform(correction.matrix, c) - c)
     return out
+
+
+# a 5x5 grid over the unit square: predicted and measured overlaps, and the size of a correction
+_U, _V = np.meshgrid(np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 5))
+UNIT_GRID = np.stack([_U.ravel(), _V.ravel()], axis=1)
+
+
+def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
+    w, h = size
+    ok = (pts[:, 0] >= 0) & (pts[:, 0] <= w) & (pts[:, 1] >= 0) & (pts[:, 1] <= h)
+    return float(ok.mean())
+
+
+def view_overlap(key_to_frame: FloatArray, size: tuple[int, int]) -> float:
+    """How much two views of one size overlap: the larger of the shares of each inside the other.
+
+    A zoomed-in frame sees only a part of its keyframe's view, and all of itself inside that view.
+    """
+    grid = UNIT_GRID * size
+    there = _inside(apply_transform(key_to_frame, grid), size)
+    back = _inside(apply_transform(np.asarray(np.linalg.inv(key_to_frame), np.float64), grid), size)
+    return max(there, back)
+
+
+SCREEN_ABOVE = 8
+"""Near keyframes above which the candidates' overlaps are first screened all at once."""
+SCREEN_MARGIN = 0.2
+"""The screen keeps keyframes whose rough overlap is within this of ``min_overlap``: the exact overlap,
+computed as before for those kept, differs from the rough one only where a grid point lies within
+rounding of the image border (one point is 0.04), so no keyframe the exact test would pick is lost."""
+
+
+def view_overlaps(key_to_frame: FloatArray, size: tuple[int, int]) -> FloatArray:
+    """:func:`view_overlap` of many (K, 3, 3) transforms at once (to rounding)."""
+    grid = UNIT_GRID * size
+
+    def inside(m: FloatArray) -> FloatArray:
+        p = np.einsum("kab,gb->kga", m[:, :2, :2], grid) + m[:, None, :2, 2]
+        w = np.einsum("kb,gb->kg", m[:, 2, :2], grid) + m[:, None, 2, 2]
+        p = p / np.where(np.abs(w) < 1e-12, 1e-12, w)[:, :, None]
+        ok = (p[..., 0] >= 0) & (p[..., 0] <= size[0]) & (p[..., 1] >= 0) & (p[..., 1] <= size[1])
+        out: FloatArray = ok.mean(axis=1)
+        return out
+
+    return np.maximum(inside(key_to_frame), inside(np.asarray(np.linalg.inv(key_to_frame), np.float64)))

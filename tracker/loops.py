@@ -26,7 +26,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tracker.closerefine import decode_thumbnail, encode_thumbnail, refine_closure
-from tracker.closures import Closure, Correction, LoopStats, corrected_centres
+from tracker.closures import (
+    SCREEN_ABOVE,
+    SCREEN_MARGIN,
+    UNIT_GRID,
+    Closure,
+    Correction,
+    LoopStats,
+    corrected_centres,
+    view_overlap,
+    view_overlaps,
+)
 from tracker.closures import apply_transform as _apply
 from tracker.errors import ConfigError
 from tracker.keyframes import KeyframeData, KeyframeStore, MemoryKeyframes
@@ -42,10 +52,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
 
-# a 5x5 grid over the unit square: predicted and measured overlaps, and the size of a correction
-_U, _V = np.meshgrid(np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 5))
-_UNIT_GRID = np.stack([_U.ravel(), _V.ravel()], axis=1)
-
 
 @dataclass
 class _Keyframe:
@@ -55,23 +61,6 @@ class _Keyframe:
     centre: FloatArray  # (2,) its image centre in the row frame
     handle: int  # its features and thumbnail in the store
     thumb_scale: float  # the thumbnail's pixels -> full-resolution ones
-
-
-def _inside(pts: FloatArray, size: tuple[int, int]) -> float:
-    w, h = size
-    ok = (pts[:, 0] >= 0) & (pts[:, 0] <= w) & (pts[:, 1] >= 0) & (pts[:, 1] <= h)
-    return float(ok.mean())
-
-
-def _overlap(key_to_frame: FloatArray, size: tuple[int, int]) -> float:
-    """How much two views of one size overlap: the larger of the shares of each inside the other.
-
-    A zoomed-in frame sees only a part of its keyframe's view, and all of itself inside that view.
-    """
-    grid = _UNIT_GRID * size
-    there = _inside(_apply(key_to_frame, grid), size)
-    back = _inside(_apply(np.asarray(np.linalg.inv(key_to_frame), np.float64), grid), size)
-    return max(there, back)
 
 
 class LoopCloser:
@@ -163,7 +152,10 @@ class LoopCloser:
         self._last_snap = 0.0
         self._checked = -1  # the frame last registered
         self._size: tuple[int, int] = (0, 0)
-        self._arrays: tuple[FloatArray, FloatArray] | None = None
+        # the keyframes' centres, times and poses in arrays that grow by doubling (row k: the k-th kept)
+        self._centres: FloatArray = np.zeros((0, 2))
+        self._times: FloatArray = np.zeros(0)
+        self._poses: FloatArray = np.zeros((0, 3, 3))
 
     def release_keyframes(self) -> None:
         """Forget the keyframes but keep the closures and counters: the walk is over.
@@ -172,7 +164,6 @@ class LoopCloser:
         """
         self.store = MemoryKeyframes()
         self._keyframes = []
-        self._arrays = None
 
     @property
     def keyframe_bytes(self) -> int:
@@ -199,13 +190,24 @@ class LoopCloser:
         return out
 
     def _index(self) -> tuple[FloatArray, FloatArray]:
-        """The keyframes' centres (K, 2) and times (K,), as arrays (rebuilt when a keyframe is added)."""
-        if self._arrays is None:
-            self._arrays = (
-                np.array([k.centre for k in self._keyframes]).reshape(-1, 2),
-                np.array([k.time for k in self._keyframes], np.float64),
-            )
-        return self._arrays
+        """The keyframes' centres (K, 2) and times (K,) (views of the growing arrays)."""
+        n = len(self._keyframes)
+        return self._centres[:n], self._times[:n]
+
+    def _keep(self, key: _Keyframe) -> None:
+        """Add a keyframe to the list and the arrays; beyond ``max_keyframes`` drop the oldest."""
+        n = len(self._keyframes)
+        if n == len(self._times):
+            grown = max(64, 2 * n)
+            self._centres = np.concatenate([self._centres, np.zeros((grown - n, 2))])
+            self._times = np.concatenate([self._times, np.zeros(grown - n)])
+            self._poses = np.concatenate([self._poses, np.zeros((grown - n, 3, 3))])
+        self._keyframes.append(key)
+        self._centres[n], self._times[n], self._poses[n] = key.centre, key.time, key.pose
+        if n + 1 > self.max_keyframes:
+            self.store.discard(self._keyframes.pop(0).handle)
+            for a in (self._centres, self._times, self._poses):
+                a[:n] = a[1 : n + 1]
 
     def _reach(self) -> float:
         """One image width, in row-frame pixels, at the current frame's scale."""
@@ -229,11 +231,15 @@ class LoopCloser:
         if not near.any():
             return None
         to_frame = np.linalg.inv(self._pose)
+        idx = np.flatnonzero(near)
+        if len(idx) > SCREEN_ABOVE:  # many passes over this ground: screened at once, then exactly
+            rough = view_overlaps(to_frame @ self._poses[idx], self._size)
+            idx = idx[rough >= self.min_overlap - SCREEN_MARGIN]
         best: tuple[float, _Keyframe, FloatArray] | None = None
-        for i in np.flatnonzero(near):
+        for i in idx:
             k = self._keyframes[int(i)]
             predicted = to_frame @ k.pose  # keyframe pixels -> this frame's
-            overlap = _overlap(predicted, self._size)
+            overlap = view_overlap(predicted, self._size)
             if overlap >= self.min_overlap and (best is None or overlap > best[0]):
                 best = (overlap, k, predicted)
         return None if best is None else (best[1], best[2])
@@ -299,12 +305,7 @@ class LoopCloser:
             thumb = encode_thumbnail(gray) if self.refine else np.zeros(0, np.uint8)
             handle = self.store.put(KeyframeData(pts, desc, thumb))
             centre = self._centre(self._pose)
-            self._keyframes.append(
-                _Keyframe(self._frame, self._time, self._pose.copy(), centre, handle, to_full)
-            )
-            if len(self._keyframes) > self.max_keyframes:
-                self.store.discard(self._keyframes.pop(0).handle)
-            self._arrays = None
+            self._keep(_Keyframe(self._frame, self._time, self._pose.copy(), centre, handle, to_full))
             self.stats.keyframes = len(self._keyframes)
         return out
 
@@ -352,8 +353,8 @@ class LoopCloser:
         measured = np.vstack([m, [0.0, 0.0, 1.0]])
         scale = np.sqrt(abs(np.linalg.det(measured[:2, :2])))
         w, h = self._size
-        grid = _UNIT_GRID * (w, h)
-        if not 0.5 <= scale <= 2.0 or _overlap(measured, self._size) < self.min_overlap:
+        grid = UNIT_GRID * (w, h)
+        if not 0.5 <= scale <= 2.0 or view_overlap(measured, self._size) < self.min_overlap:
             self._reject("implausible transform")
             return None
         if self.refine:

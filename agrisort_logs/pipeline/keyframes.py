@@ -2,8 +2,9 @@
 
 A keyframe's features and thumbnail (about 24 KB) are read back only when a frame is registered against
 it, a few times a minute, so :class:`SpooledKeyframes` appends them to a spool file and keeps only where
-each one is: about 40 bytes a keyframe in memory instead of 24 KB (at the tracker's cap of 4000 keyframes,
-97 MB of memory become 97 MB or more of scratch file, which goes with the staging folder).
+each one is: about 1 KB a keyframe in memory (its pose and place included) instead of 24 KB. At the
+tracker's cap of 4000 keyframes, 97 MB of memory become 97 MB or more of scratch file (a keyframe
+dropped by the cap keeps its bytes in the file), which goes with the staging folder.
 """
 
 from __future__ import annotations

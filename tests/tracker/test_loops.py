@@ -208,6 +208,9 @@ def test_capped_keyframes_leave_the_store() -> None:
         loops.advance(_shift(-40.0) if k else np.eye(3), 0.1, (W, H))
         loops.check(lambda: (image, 1.0))
     assert loops.stats.keyframes == 3 and len(store.kept) == 3 and store.discarded > 0
+    centres, times = loops._index()  # the arrays follow the list through the drops
+    assert times.tolist() == [k.time for k in loops._keyframes]
+    assert np.array_equal(centres, np.array([k.centre for k in loops._keyframes]))
 
 
 def test_motion_estimated_ahead_tracks_and_closes_loops_as_the_tracker_itself(default: TrackerConfig) -> None:
@@ -232,3 +235,45 @@ def test_motion_estimated_ahead_tracks_and_closes_loops_as_the_tracker_itself(de
     assert mine.loops.stats.proposed > 0 and mine.loops.stats.accepted == ahead.loops.stats.accepted
     assert [(c.keyframe, c.frame) for c in mine.closures] == [(c.keyframe, c.frame) for c in ahead.closures]
     assert mine.motion_failures == ahead.motion_failures
+
+
+def test_the_screened_overlaps_are_the_exact_ones_to_rounding() -> None:
+    from tracker.closures import view_overlap, view_overlaps
+
+    rng = np.random.default_rng(4)
+    mats = []
+    for _ in range(300):
+        m = np.eye(3)
+        m[:2, :2] += rng.normal(0, 0.08, (2, 2))
+        m[:2, 2] = rng.uniform(-350, 350, 2)
+        if rng.random() < 0.3:
+            m[2, :2] = rng.normal(0, 2e-5, 2)  # some projective
+        mats.append(m)
+    rough = view_overlaps(np.stack(mats), (W, H))
+    exact = np.array([view_overlap(m, (W, H)) for m in mats])
+    assert np.abs(rough - exact).max() <= 0.04 + 1e-9
+    assert (exact > 0.6).sum() > 20 and (exact < 0.6).sum() > 20  # both sides of the threshold
+
+
+def test_many_passes_over_one_place_pick_the_keyframe_the_exact_search_picks(monkeypatch) -> None:
+    import importlib
+
+    loops_module = importlib.import_module("tracker.loops")
+    rng = np.random.default_rng(2)
+    loops = LoopCloser()
+    loops.advance(np.eye(3), 0.1, (W, H))
+    for k in range(400):  # keyframes of many passes over the same 600 px of row, a little off each time
+        pose = np.eye(3)
+        pose[:2, :2] += rng.normal(0, 0.02, (2, 2))
+        pose[:2, 2] = (rng.uniform(-300, 300), rng.normal(0, 20))
+        centre = pose[:2, :2] @ [W / 2, H / 2] + pose[:2, 2]
+        loops._keep(loops_module._Keyframe(k, 0.01 * k, pose, centre, k, 1.0))
+    loops._time = 100.0  # every keyframe old enough
+    for x in (-250.0, -40.0, 0.0, 130.0, 290.0):
+        loops._pose = _shift(x)
+        screened = loops._candidate()
+        with monkeypatch.context() as m:
+            m.setattr(loops_module, "SCREEN_ABOVE", 10**9)  # every near keyframe tested exactly
+            exact = loops._candidate()
+        assert screened is not None and exact is not None
+        assert screened[0] is exact[0] and np.array_equal(screened[1], exact[1])
