@@ -26,6 +26,10 @@ __all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
 FloatArray = NDArray[np.float64]
 
 
+_TO_ROW_CHUNK = 16384
+"""Boxes placed at once by :meth:`RowFrame.to_row` (each box's 3x3 transform is gathered: 72 bytes a box)."""
+
+
 class RowFrame:
     """Chains frame-to-frame camera motion into each frame's transform to the row frame (frame 0's pixels).
 
@@ -126,6 +130,12 @@ class RowFrame:
         """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
         f = np.asarray(frame, dtype=np.int64)
+        if f.ndim == 1 and len(b) > _TO_ROW_CHUNK:  # a whole walk's boxes: a chunk at a time
+            parts = [
+                self.to_row(f[i : i + _TO_ROW_CHUNK], b[i : i + _TO_ROW_CHUNK])
+                for i in range(0, len(b), _TO_ROW_CHUNK)
+            ]
+            return np.concatenate(parts)
         if f.ndim == 0:
             a = np.broadcast_to(self._to_row[int(f)], (len(b), 3, 3))
         else:

@@ -135,8 +135,7 @@ class HeldTracks:
             config.stitch_size_ratio,
             config.iou_threshold,
         )
-        finals = np.array([result.final_id.get(int(i), int(i)) for i in ids], np.int64)
-        self._matched = np.unique(frames * _KEY + finals)
+        self._matched = np.unique(frames * _KEY + _mapped(ids, result.final_id))
         return result
 
     def replay(self, result: StitchResult) -> Iterator[HeldFrame]:
@@ -211,6 +210,18 @@ class HeldTracks:
             self._fh.close()
             self._fh = None
         self.spool.unlink(missing_ok=True)
+
+
+def _mapped(ids: NDArray[np.int64], final: dict[int, int]) -> NDArray[np.int64]:
+    """Each id's final id (its own where ``final`` has none), without a Python object per box."""
+    if not final or not len(ids):
+        return ids.copy()
+    keys = np.fromiter(final.keys(), np.int64, len(final))
+    values = np.fromiter(final.values(), np.int64, len(final))
+    order = np.argsort(keys)
+    keys, values = keys[order], values[order]
+    at = np.minimum(np.searchsorted(keys, ids), len(keys) - 1)
+    return np.where(keys[at] == ids, values[at], ids)
 
 
 def _with_backfilled(held: HeldFrame, boxes: list[BackfilledBox]) -> HeldFrame:

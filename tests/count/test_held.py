@@ -136,3 +136,21 @@ def test_the_boxes_of_the_end_join_their_frames_with_their_final_ids(tmp_path: P
         j = t.ids.tolist().index(result.final_id.get(b.track_id, b.track_id))
         assert np.allclose(t.boxes[j], b.box) and t.scores[j] == pytest.approx(b.score)
         assert not t.coasting[j] and t.det_index[j] == -1
+
+
+@pytest.mark.parametrize(
+    ("name", "ids", "final", "expected"),
+    [
+        ("no merges", [3, 1, 2], {}, [3, 1, 2]),
+        ("merged and own", [5, 7, 5, 9], {7: 5, 9: 9}, [5, 5, 5, 9]),
+        ("ids the map lacks, above and below its keys", [1, 40, 12], {12: 2, 20: 2}, [1, 40, 2]),
+        ("no boxes", [], {4: 1}, []),
+    ],
+)
+def test_each_box_gets_its_final_id(
+    name: str, ids: list[int], final: dict[int, int], expected: list[int]
+) -> None:
+    from agrisort_logs.count.held import _mapped
+
+    out = _mapped(np.array(ids, np.int64), final)
+    assert out.dtype == np.int64 and out.tolist() == expected, name

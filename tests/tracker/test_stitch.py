@@ -211,3 +211,22 @@ def test_a_long_row_joins_each_bunchs_own_passes_only(
 def test_no_boxes_no_tracklets() -> None:
     result = stitch(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), _pan(3, DX))
     assert (result.final_id, result.merges, result.tracks_before, result.tracks_after) == ({}, [], 0, 0)
+
+
+def test_a_walk_of_boxes_is_placed_a_chunk_at_a_time_as_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    module = importlib.import_module("tracker.stitch")
+    rng = np.random.default_rng(8)
+    row = RowFrame()
+    for _ in range(300):
+        m = np.eye(3)
+        m[:2, :2] += rng.normal(0, 0.01, (2, 2))
+        m[:2, 2] = rng.normal(-4, 2, 2)
+        row.add(m, (1280, 720))
+    frames = rng.integers(0, 300, 5000)
+    xy = rng.uniform(0, 1200, (5000, 2))
+    boxes = np.column_stack([xy, xy + rng.uniform(20, 80, (5000, 2))])
+    whole = row.to_row(frames, boxes)
+    monkeypatch.setattr(module, "_TO_ROW_CHUNK", 777)
+    assert np.array_equal(row.to_row(frames, boxes), whole)
