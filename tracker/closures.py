@@ -126,21 +126,25 @@ def view_overlap(key_to_frame: FloatArray, size: tuple[int, int]) -> float:
 
 SCREEN_ABOVE = 8
 """Near keyframes above which the candidates' overlaps are first screened all at once."""
-SCREEN_MARGIN = 0.2
-"""The screen keeps keyframes whose rough overlap is within this of ``min_overlap``: the exact overlap,
-computed as before for those kept, differs from the rough one only where a grid point lies within
-rounding of the image border (one point is 0.04), so no keyframe the exact test would pick is lost."""
+SCREEN_SLACK_PX = 1e-6
+"""How far outside the image a screened grid point may fall and still count: far above the rounding by
+which the screen's arithmetic and :func:`view_overlap`'s differ, so the screen never gives less."""
 
 
-def view_overlaps(key_to_frame: FloatArray, size: tuple[int, int]) -> FloatArray:
-    """:func:`view_overlap` of many (K, 3, 3) transforms at once (to rounding)."""
+def view_overlaps(key_to_frame: FloatArray, size: tuple[int, int], slack: float = 0.0) -> FloatArray:
+    """:func:`view_overlap` of many (K, 3, 3) transforms at once.
+
+    With ``slack`` (pixels) a grid point that far outside the image still counts: with
+    :data:`SCREEN_SLACK_PX`, each value is at least :func:`view_overlap`'s (an upper bound to screen by).
+    """
     grid = UNIT_GRID * size
+    lo, hi_x, hi_y = -slack, size[0] + slack, size[1] + slack
 
     def inside(m: FloatArray) -> FloatArray:
         p = np.einsum("kab,gb->kga", m[:, :2, :2], grid) + m[:, None, :2, 2]
         w = np.einsum("kb,gb->kg", m[:, 2, :2], grid) + m[:, None, 2, 2]
         p = p / np.where(np.abs(w) < 1e-12, 1e-12, w)[:, :, None]
-        ok = (p[..., 0] >= 0) & (p[..., 0] <= size[0]) & (p[..., 1] >= 0) & (p[..., 1] <= size[1])
+        ok = (p[..., 0] >= lo) & (p[..., 0] <= hi_x) & (p[..., 1] >= lo) & (p[..., 1] <= hi_y)
         out: FloatArray = ok.mean(axis=1)
         return out
 

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from tracker.closerefine import decode_thumbnail, encode_thumbnail, refine_closure
 from tracker.closures import (
     SCREEN_ABOVE,
-    SCREEN_MARGIN,
+    SCREEN_SLACK_PX,
     UNIT_GRID,
     Closure,
     Correction,
@@ -232,16 +232,23 @@ class LoopCloser:
             return None
         to_frame = np.linalg.inv(self._pose)
         idx = np.flatnonzero(near)
-        if len(idx) > SCREEN_ABOVE:  # many passes over this ground: screened at once, then exactly
-            rough = view_overlaps(to_frame @ self._poses[idx], self._size)
-            idx = idx[rough >= self.min_overlap - SCREEN_MARGIN]
+        bound = None
+        if len(idx) > SCREEN_ABOVE:  # many passes over this ground: an upper bound of each first
+            bound = view_overlaps(to_frame @ self._poses[idx], self._size, SCREEN_SLACK_PX)
+            keep = bound >= self.min_overlap
+            order = np.argsort(-bound[keep], kind="stable")  # the most promising first
+            idx, bound = idx[keep][order], bound[keep][order]
         best: tuple[float, _Keyframe, FloatArray] | None = None
-        for i in idx:
-            k = self._keyframes[int(i)]
+        best_i = -1
+        for j, i in enumerate(idx.tolist()):
+            if bound is not None and best is not None and bound[j] < best[0]:
+                break  # this one and every one after it: below the best even at their bound
+            k = self._keyframes[i]
             predicted = to_frame @ k.pose  # keyframe pixels -> this frame's
             overlap = view_overlap(predicted, self._size)
-            if overlap >= self.min_overlap and (best is None or overlap > best[0]):
-                best = (overlap, k, predicted)
+            better = best is None or overlap > best[0] or (overlap == best[0] and i < best_i)
+            if overlap >= self.min_overlap and better:  # ties: the oldest keyframe, as in index order
+                best, best_i = (overlap, k, predicted), i
         return None if best is None else (best[1], best[2])
 
     def due(self, force: bool = False) -> bool:

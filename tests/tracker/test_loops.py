@@ -238,7 +238,7 @@ def test_motion_estimated_ahead_tracks_and_closes_loops_as_the_tracker_itself(de
 
 
 def test_the_screened_overlaps_are_the_exact_ones_to_rounding() -> None:
-    from tracker.closures import view_overlap, view_overlaps
+    from tracker.closures import SCREEN_SLACK_PX, view_overlap, view_overlaps
 
     rng = np.random.default_rng(4)
     mats = []
@@ -249,9 +249,13 @@ def test_the_screened_overlaps_are_the_exact_ones_to_rounding() -> None:
         if rng.random() < 0.3:
             m[2, :2] = rng.normal(0, 2e-5, 2)  # some projective
         mats.append(m)
-    rough = view_overlaps(np.stack(mats), (W, H))
+    mats[:4] = [np.eye(3), _shift(W), _shift(0.0, -H), np.linalg.inv(_shift(3.0)) @ _shift(3.0)]  # on edges
+    stacked = np.stack(mats)
     exact = np.array([view_overlap(m, (W, H)) for m in mats])
-    assert np.abs(rough - exact).max() <= 0.04 + 1e-9
+    assert np.abs(view_overlaps(stacked, (W, H)) - exact).max() <= 0.04 + 1e-9  # to rounding
+    bound = view_overlaps(stacked, (W, H), SCREEN_SLACK_PX)
+    assert np.all(bound >= exact)  # the screen's bound never gives less than the exact test
+    assert np.abs(bound - exact).max() <= 0.04 * 16 + 1e-9  # only grid points on an edge differ
     assert (exact > 0.6).sum() > 20 and (exact < 0.6).sum() > 20  # both sides of the threshold
 
 
@@ -268,8 +272,12 @@ def test_many_passes_over_one_place_pick_the_keyframe_the_exact_search_picks(mon
         pose[:2, 2] = (rng.uniform(-300, 300), rng.normal(0, 20))
         centre = pose[:2, :2] @ [W / 2, H / 2] + pose[:2, 2]
         loops._keep(loops_module._Keyframe(k, 0.01 * k, pose, centre, k, 1.0))
+    for k, x in enumerate((-250.0, -40.0, 0.0, 130.0, 290.0, 0.0, 130.0)):  # exactly the frame's: ties
+        pose = _shift(x)
+        centre = pose[:2, :2] @ [W / 2, H / 2] + pose[:2, 2]
+        loops._keep(loops_module._Keyframe(400 + k, 4.0 + 0.01 * k, pose, centre, 400 + k, 1.0))
     loops._time = 100.0  # every keyframe old enough
-    for x in (-250.0, -40.0, 0.0, 130.0, 290.0):
+    for x in (-250.0, -40.0, 0.0, 130.0, 290.0, -111.0, 37.5):
         loops._pose = _shift(x)
         screened = loops._candidate()
         with monkeypatch.context() as m:
