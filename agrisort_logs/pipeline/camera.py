@@ -67,9 +67,9 @@ class CameraRun:
         self.stitched: StitchResult | None = None
         self.alignment: Alignment | None = None  # the row frame's global alignment (loop closures)
         self.keyframes: SpooledKeyframes | None = None  # loop closing's keyframes, in a spool file
-        # the camera motion of frames estimated ahead, by frame index, until tracked (None: the tracker
-        # estimates its own, on the caller's thread)
-        self.ahead: dict[int, CameraMotion] | None = {}
+        # the camera motion of frames estimated ahead (decoding workers), by frame index, until tracked;
+        # a frame without one is estimated by the tracker itself
+        self.ahead: dict[int, CameraMotion] = {}
 
     def spool_keyframes(self, path: Path) -> None:
         """Keep loop closing's keyframes in a spool file at ``path`` (before the first frame)."""
@@ -124,7 +124,7 @@ class CameraRun:
             decoded.image,
             timestamp=frame.stamp_ns * 1e-9,
             image_size=(decoded.width, decoded.height),
-            estimated=None if self.ahead is None else self.ahead.pop(frame.index, None),
+            estimated=self.ahead.pop(frame.index, None),
         )
         s.frames_decoded += 1
         s.detections += len(d.scores)

@@ -48,9 +48,7 @@ def decode_for_tracking(img: ImageMessage, work_width: int, colour: bool = False
     return decode_image(img, grey=True, reduce=reduce)
 
 
-def _estimate_after(
-    estimator: MotionEstimator, decoding: Future[_Result]
-) -> tuple[CameraMotion | None, float]:
+def _estimate_after(estimator: MotionEstimator, decoding: Future[_Result]) -> _Ahead:
     """On the motion thread: the estimate of a frame once it is decoded (None where it did not decode)."""
     decoded = decoding.result()[0]
     if decoded is None:  # the frame is skipped: the estimator never sees it, as on the caller's thread
@@ -71,8 +69,8 @@ def _decode_timed(img: ImageMessage, work_width: int, colour: bool = False) -> _
 class DecodeQueue:
     """Frames decoded ahead on ``workers`` threads (0: on the caller's thread), ``workers + 1`` at most.
 
-    With workers, the motion of each camera whose tracker estimates its own (:attr:`CameraRun.ahead`) is
-    estimated on one more thread, in order, and left in the camera for its tracker.
+    With workers, each camera's motion is estimated on one more thread, in order, and left in the
+    camera for its tracker (:attr:`CameraRun.ahead`).
 
     Args:
         workers: Decoding threads.
@@ -102,7 +100,7 @@ class DecodeQueue:
                 else None
             )
             ahead = None
-            if fut is not None and self._motion is not None and cam.ahead is not None:
+            if fut is not None and self._motion is not None:
                 ahead = self._motion.submit(_estimate_after, cam.tracker.estimator, fut)
             self._inflight.append((cam, f, fut, ahead))
             while len(self._inflight) > self._depth:
@@ -127,7 +125,7 @@ class DecodeQueue:
         decoded, why, spent = (
             fut.result() if fut is not None else _decode_timed(frame.image, cam.work_width, cam.colour)
         )
-        if ahead is not None and cam.ahead is not None:
+        if ahead is not None:
             motion, seconds = ahead.result()
             self._timings["motion"] += seconds
             if motion is not None:
