@@ -39,6 +39,7 @@ from tracker.closures import (
 )
 from tracker.closures import apply_transform as _apply
 from tracker.errors import ConfigError
+from tracker.growing import with_room
 from tracker.keyframes import KeyframeData, KeyframeStore, MemoryKeyframes
 
 __all__ = [
@@ -197,11 +198,9 @@ class LoopCloser:
     def _keep(self, key: _Keyframe) -> None:
         """Add a keyframe to the list and the arrays; beyond ``max_keyframes`` drop the oldest."""
         n = len(self._keyframes)
-        if n == len(self._times):
-            grown = max(64, 2 * n)
-            self._centres = np.concatenate([self._centres, np.zeros((grown - n, 2))])
-            self._times = np.concatenate([self._times, np.zeros(grown - n)])
-            self._poses = np.concatenate([self._poses, np.zeros((grown - n, 3, 3))])
+        self._centres = with_room(self._centres, n)
+        self._times = with_room(self._times, n)
+        self._poses = with_room(self._poses, n)
         self._keyframes.append(key)
         self._centres[n], self._times[n], self._poses[n] = key.centre, key.time, key.pose
         if n + 1 > self.max_keyframes:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from tracker.closures import Closure
 from tracker.errors import InputError
+from tracker.growing import with_room
 from tracker.lsap import linear_sum_assignment
 from tracker.posegraph import Alignment, align_poses
 
@@ -77,10 +78,8 @@ class RowFrame:
         except np.linalg.LinAlgError:  # a degenerate estimate: keep the previous frame's transform
             inverse = self._poses[n - 1].copy() if n else np.eye(3)
             self._to_frame = np.asarray(np.linalg.inv(inverse), dtype=np.float64)
-        if n == len(self._poses):
-            grown = max(64, 2 * n)
-            self._poses = np.concatenate([self._poses, np.zeros((grown - n, 3, 3))])
-            self._size_of = np.concatenate([self._size_of, np.zeros((grown - n, 2))])
+        self._poses = with_room(self._poses, n)
+        self._size_of = with_room(self._size_of, n)
         self._poses[n] = inverse
         self._size_of[n] = (float(image_size[0]), float(image_size[1])) if image_size else (np.inf, np.inf)
         self._n = n + 1

@@ -51,14 +51,15 @@ class CountedBoxes:
     """
 
     def __init__(self, schema: pa.Schema) -> None:
-        self._columns = [c for c in schema.names if c in COUNTED_COLUMNS]
-        self._schema = pa.schema([schema.field(c) for c in self._columns])
+        self.columns = [c for c in schema.names if c in COUNTED_COLUMNS]
+        """The columns kept: those of the schema that counting reads."""
+        self._schema = pa.schema([schema.field(c) for c in self.columns])
         self._batches: list[pa.RecordBatch] = []
 
     def add(self, batch: pa.RecordBatch) -> None:
         """Keep a batch's matched boxes in the used columns."""
-        b = batch.select(self._columns)
-        if "state" in self._columns:
+        b = batch.select(self.columns)
+        if "state" in self.columns:
             b = b.filter(pc.equal(b.column("state"), "matched"))
         self._batches.append(b)
 
@@ -79,7 +80,7 @@ def counted_boxes(path: Path) -> pa.Table:
     """
     parquet = pq.ParquetFile(path)
     boxes = CountedBoxes(parquet.schema_arrow)
-    for batch in parquet.iter_batches(columns=boxes._columns):
+    for batch in parquet.iter_batches(columns=boxes.columns):
         boxes.add(batch)
     return boxes.table()
 
