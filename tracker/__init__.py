@@ -24,7 +24,8 @@ from tracker.kalman import BoxKalmanFilter
 from tracker.keyframes import KeyframeData, KeyframeStore, MemoryKeyframes
 from tracker.loops import Closure, LoopCloser, LoopStats
 from tracker.posegraph import Alignment, align_poses
-from tracker.stitch import Merge, RowFrame, StitchResult, stitch
+from tracker.rowframe import RowFrame
+from tracker.stitch import Merge, StitchResult, stitch
 
 __all__ = [
     "CMC_METHODS",

@@ -216,7 +216,7 @@ def test_no_boxes_no_tracklets() -> None:
 def test_a_walk_of_boxes_is_placed_a_chunk_at_a_time_as_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
     import importlib
 
-    module = importlib.import_module("tracker.stitch")
+    module = importlib.import_module("tracker.rowframe")
     rng = np.random.default_rng(8)
     row = RowFrame()
     for _ in range(300):
