@@ -146,6 +146,7 @@ class LoopCloser:
         self.stats = LoopStats()
         self._keyframes: list[_Keyframe] = []
         self._pose: FloatArray = np.eye(3)  # the current frame's pixels -> row frame
+        self._to_frame_cache: FloatArray | None = None  # its inverse, made when first needed
         self._frame = -1
         self._time = 0.0
         self._last_check = -np.inf
@@ -183,7 +184,7 @@ class LoopCloser:
         except np.linalg.LinAlgError:
             return
         if np.all(np.isfinite(inverse)):
-            self._pose = self._pose @ inverse
+            self._set_pose(self._pose @ inverse)
 
     def _centre(self, pose: FloatArray) -> FloatArray:
         w, h = self._size
@@ -208,28 +209,41 @@ class LoopCloser:
             for a in (self._centres, self._times, self._poses):
                 a[:n] = a[1 : n + 1]
 
-    def _reach(self) -> float:
-        """One image width, in row-frame pixels, at the current frame's scale."""
-        return float(self._size[0] * np.sqrt(abs(np.linalg.det(self._pose[:2, :2]))))
+    def _set_pose(self, pose: FloatArray) -> None:
+        self._pose = pose
+        self._to_frame_cache = None
+
+    def _to_frame(self) -> FloatArray:
+        """The row frame -> the current frame's pixels (the pose's inverse, made once a pose)."""
+        if self._to_frame_cache is None:
+            self._to_frame_cache = np.linalg.inv(self._pose)
+        return self._to_frame_cache
+
+    def _distances(self) -> FloatArray:
+        """How far each keyframe's centre is from the current frame's, in the current frame's pixels.
+
+        Not in row-frame pixels: over a long walk the chained pose drifts away from a similarity (its
+        singular values part, by 1e5 after 27000 frames of the chained benchmark recording), and a
+        distance in the row frame then no longer says how far the view has moved.
+        """
+        centres, _ = self._index()
+        w, h = self._size
+        return np.asarray(np.linalg.norm(_apply(self._to_frame(), centres) - (w / 2, h / 2), axis=1))
 
     def _wants_keyframe(self) -> bool:
         if not self._keyframes:
             return True
-        centres, _ = self._index()
-        nearest = float(np.min(np.linalg.norm(centres - self._centre(self._pose), axis=1)))
-        return nearest > self.spacing * self._reach()
+        return float(np.min(self._distances())) > self.spacing * self._size[0]
 
     def _candidate(self) -> tuple[_Keyframe, FloatArray] | None:
         """The old keyframe whose view the chain predicts to overlap this frame most, with the prediction."""
         if not self._keyframes:
             return None
-        centres, times = self._index()
-        near = (times <= self._time - self.min_age_s) & (
-            np.linalg.norm(centres - self._centre(self._pose), axis=1) < 1.5 * self._reach()
-        )
+        _, times = self._index()
+        near = (times <= self._time - self.min_age_s) & (self._distances() < 1.5 * self._size[0])
         if not near.any():
             return None
-        to_frame = np.linalg.inv(self._pose)
+        to_frame = self._to_frame()
         idx = np.flatnonzero(near)
         bound = None
         if len(idx) > SCREEN_ABOVE:  # many passes over this ground: an upper bound of each first
@@ -380,6 +394,6 @@ class LoopCloser:
         self.stats.accepted += 1
         self.closures.append(Closure(key.frame, self._frame, measured, inliers, moved))
         span = self._time - max(key.time, self._last_snap)
-        self._pose = key.pose @ np.linalg.inv(measured)  # the frame's pose, from the map
+        self._set_pose(key.pose @ np.linalg.inv(measured))  # the frame's pose, from the map
         self._last_snap = self._time
         return Correction(correction, max(span, 1e-6))

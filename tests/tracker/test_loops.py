@@ -278,10 +278,46 @@ def test_many_passes_over_one_place_pick_the_keyframe_the_exact_search_picks(mon
         loops._keep(loops_module._Keyframe(400 + k, 4.0 + 0.01 * k, pose, centre, 400 + k, 1.0))
     loops._time = 100.0  # every keyframe old enough
     for x in (-250.0, -40.0, 0.0, 130.0, 290.0, -111.0, 37.5):
-        loops._pose = _shift(x)
+        loops._set_pose(_shift(x))
         screened = loops._candidate()
         with monkeypatch.context() as m:
             m.setattr(loops_module, "SCREEN_ABOVE", 10**9)  # every near keyframe tested exactly
             exact = loops._candidate()
         assert screened is not None and exact is not None
         assert screened[0] is exact[0] and np.array_equal(screened[1], exact[1])
+
+
+ROW_FRAME_SHAPES = {  # the row frame's shape against the first frame's pixels: any, after a long walk
+    "the-first-frame": np.eye(3),
+    "squashed-1e4": np.diag([100.0, 0.01, 1.0]),
+    "sheared": np.array([[1.0, 40.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+    "shrunk-and-turned": np.array([[0.0, -1e-3, 5e3], [2e-3, 0.0, -7e3], [0.0, 0.0, 1.0]]),
+}
+
+
+@pytest.mark.parametrize("shape", ROW_FRAME_SHAPES.values(), ids=ROW_FRAME_SHAPES.keys())
+def test_keyframes_follow_the_views_own_pixels_whatever_the_row_frames_shape(shape: np.ndarray) -> None:
+    """A keyframe where the view has moved by ``spacing`` of its own width, and the same old keyframe
+    proposed on the way back, however the chained row frame is stretched or sheared (a long walk's
+    chained pose drifts far from a similarity)."""
+    rng = np.random.default_rng(5)
+    image = np.clip(cv2.GaussianBlur(rng.normal(128, 60, (360, 640)), (0, 0), 1.5), 0, 255).astype(np.uint8)
+    loops = LoopCloser(min_age_s=1e9)  # keyframes only: no registration (the image is one still)
+    steps = [-10.0] * 100 + [10.0] * 100  # 10 px a frame out, then back
+    kept, proposed = [], []
+    for k, dx in enumerate([0.0, *steps]):
+        loops.advance(_shift(dx) if k else np.eye(3), 0.1, (W, H))
+        if k == 0:
+            loops._set_pose(shape.copy())
+        before = loops.stats.keyframes
+        loops.check(lambda: (image, 1.0))
+        if loops.stats.keyframes > before:
+            kept.append(k)
+        if k in (150, 190):
+            loops.min_age_s = 2.0
+            candidate = loops._candidate()
+            proposed.append(None if candidate is None else candidate[0].frame)
+            loops.min_age_s = 1e9
+    assert kept[:4] == [0, 22, 44, 66]  # 0.33 of 640 px: a keyframe every 22 frames of 10 px
+    assert kept[-1] <= 100  # none on the way back: the view is where keyframes are
+    assert proposed == [44, 0]  # the old keyframe nearest the view (150: 50 frames back out -> x 500)
