@@ -215,9 +215,10 @@ class LoopCloser:
 
     def _to_frame(self) -> FloatArray:
         """The row frame -> the current frame's pixels (the pose's inverse, made once a pose)."""
-        if self._to_frame_cache is None:
-            self._to_frame_cache = np.linalg.inv(self._pose)
-        return self._to_frame_cache
+        cached = self._to_frame_cache
+        if cached is None:
+            cached = self._to_frame_cache = np.asarray(np.linalg.inv(self._pose), np.float64)
+        return cached
 
     def _distances(self) -> FloatArray:
         """How far each keyframe's centre is from the current frame's, in the current frame's pixels.
