@@ -22,6 +22,7 @@ from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelO
 from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
 from agrisort_logs.pipeline.camera import CameraRun, Cameras
 from agrisort_logs.pipeline.detecting import ModelStage, open_model
+from agrisort_logs.pipeline.memory import release_freed_memory
 from agrisort_logs.pipeline.sensors import RowOptions, Sensors
 from agrisort_logs.pipeline.workers import DecodeQueue
 from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_recording, recording_stem
@@ -120,11 +121,13 @@ class _Run:
             self._loop()
             for cam in self.cams.all:  # the forward pass is over: no more loop closures
                 cam.close_keyframes()
+            release_freed_memory()  # each stage's peak, not their sum (agrisort_logs/pipeline/memory.py)
             self._write_held()
             t0 = time.perf_counter()
             self.outputs.commit()
             tm["write"] += time.perf_counter() - t0
             summary = self._summary()
+            release_freed_memory()
             t0 = time.perf_counter()
             self._count(summary)
             tm["count"] = time.perf_counter() - t0
@@ -269,6 +272,7 @@ class _Run:
             if cam.tracker.closures:  # one consistent row frame for the stitching and the row positions
                 cam.alignment = cam.row.align(cam.tracker.closures, self.opts.config.align_linear_prior)
             cam.stitched = cam.held.stitch(self.opts.config)
+            release_freed_memory()
             t1 = time.perf_counter()
             self.timings["stitch"] = self.timings.get("stitch", 0.0) + t1 - t0
             for h in cam.held.replay(cam.stitched):
