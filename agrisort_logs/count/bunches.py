@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from agrisort_logs.count.errors import BunchesFileError, BunchesTableError, TracksTableError
+from agrisort_logs.count.groups import distinct_per_group, group_best, group_median, spanned_rows
 from agrisort_logs.finite import finite_table
 
 if TYPE_CHECKING:
@@ -158,34 +159,6 @@ def _ints(col: pa.ChunkedArray) -> IntArray:
     return np.asarray(col.to_numpy(), dtype=np.int64)
 
 
-def _group_median(g: IntArray, values: FloatArray, n: int) -> FloatArray:
-    """The median of each group's non-NaN values (NaN for a group without any)."""
-    out = np.full(n, np.nan)
-    ok = ~np.isnan(values)
-    gv, vv = g[ok], values[ok]
-    order = np.lexsort((vv, gv))
-    gv, vv = gv[order], vv[order]
-    counts = np.bincount(gv, minlength=n)
-    starts = np.cumsum(counts) - counts
-    has = counts > 0
-    lo = starts[has] + (counts[has] - 1) // 2
-    hi = starts[has] + counts[has] // 2
-    out[has] = (vv[lo] + vv[hi]) / 2
-    return out
-
-
-def _group_best(g: IntArray, score: FloatArray, n: int, eligible: NDArray[np.bool_]) -> IntArray:
-    """Each group's first eligible index of highest score (rows sorted by time in a group); -1 for none."""
-    s = np.where(eligible & ~np.isnan(score), score, -np.inf)
-    top = np.full(n, -np.inf)
-    np.maximum.at(top, g, s)
-    hit = np.flatnonzero(eligible & (s == top[g]))
-    out = np.full(n, -1, dtype=np.int64)
-    groups, first = np.unique(g[hit], return_index=True)
-    out[groups] = hit[first]
-    return out
-
-
 def _box_rows(
     cols: dict[str, pa.ChunkedArray], row_map: RowMap | None, tolerance_m: float
 ) -> tuple[IntArray, list[str], FloatArray, FloatArray]:
@@ -207,20 +180,6 @@ def _box_rows(
                 names.append(name)
         codes[known] = [-1 if name is None else code_of[name] for name in assigned]
     return codes, names, lat, lon
-
-
-def _spanned(g: IntArray, rows: IntArray, names: list[str], n: int) -> list[list[str]]:
-    """Each group's distinct rows, in the order its boxes (sorted by time in a group) first have them."""
-    out: list[list[str]] = [[] for _ in range(n)]
-    have = np.flatnonzero(rows >= 0)
-    if not len(have):
-        return out
-    key = g[have] * (len(names) + 1) + rows[have]
-    _, first = np.unique(key, return_index=True)
-    firsts = have[np.sort(first)]  # each (group, row)'s first box, in box order
-    for group, code in zip(g[firsts].tolist(), rows[firsts].tolist(), strict=True):
-        out[group].append(names[code])
-    return out
 
 
 def _f32(values: FloatArray) -> pa.Array:
@@ -283,32 +242,36 @@ def build_bunches(
     ends = np.append(starts[1:], n_boxes) - 1
 
     score = _floats(cols["score"])[order]
-    box_rows, names, lat, lon = _box_rows(cols, row_map, gnss_tolerance_m)
+    box_rows, names, lat, lon = _box_rows(cols, row_map, gnss_tolerance_m)  # in table order (lat, lon too)
     rows = box_rows[order]
-    lat, lon = lat[order], lon[order]
-    best = _group_best(g, score, n, np.ones(n_boxes, dtype=bool))
+    del box_rows  # the per-box arrays of an hour's recording are tens of MB: each goes when it is done
+    best = group_best(g, score, n, np.ones(n_boxes, dtype=bool))
     has_row = rows >= 0
-    best_with_row = _group_best(g, score, n, has_row)
+    best_with_row = group_best(g, score, n, has_row)
 
-    spanned = _spanned(g, rows, names, n)
+    spanned = spanned_rows(g, rows, names, n)
     best_row = rows[best]
     with_row = np.where(best_with_row >= 0, rows[np.maximum(best_with_row, 0)], -1)
     row_id = [
         names[r] if r >= 0 else (names[w] if w >= 0 else None)
         for r, w in zip(best_row.tolist(), with_row.tolist(), strict=True)
     ]
-    frames_seen = np.unique(np.stack([g, frame]), axis=1)[0]
-    sc = np.where(np.isnan(score), 0.0, score)
-    counted = np.bincount(g, weights=~np.isnan(score), minlength=n)
+    frames_per_group = distinct_per_group(g, frame, n)
+    scored = ~np.isnan(score)
+    counted = np.bincount(g, weights=scored, minlength=n)
     mean_score = np.divide(
-        np.bincount(g, weights=sc, minlength=n), counted, out=np.full(n, np.nan), where=counted > 0
+        np.bincount(g, weights=np.where(scored, score, 0.0), minlength=n),
+        counted,
+        out=np.full(n, np.nan),
+        where=counted > 0,
     )
+    del scored
     track_ids = tid[starts]
     merged = merged_from or {}
     box = {k: _floats(cols[k])[order[best]] for k in ("x", "y", "w", "h")}
 
     def median(name: str) -> pa.Array:
-        return _f32(_group_median(g, _floats(cols[name])[order], n))
+        return _f32(group_median(g, _floats(cols[name])[order], n))
 
     topic = [topic_names[c] for c in topic_code[starts].tolist()]
     table = pa.Table.from_arrays(
@@ -321,15 +284,15 @@ def build_bunches(
             pa.array(track_ids, type=pa.int64()),
             pa.array(stamp[starts], type=pa.int64()),
             pa.array(stamp[ends], type=pa.int64()),
-            pa.array(np.bincount(frames_seen, minlength=n), type=pa.int64()),
+            pa.array(frames_per_group, type=pa.int64()),
             _f32(mean_score),
             pa.array(frame[best], type=pa.int64()),
             pa.array(stamp[best], type=pa.int64()),
             *(_f32(box[k]) for k in ("x", "y", "w", "h")),
             median("row_x"),
             median("row_y"),
-            _f64(lat[best]),
-            _f64(lon[best]),
+            _f64(lat[order[best]]),
+            _f64(lon[order[best]]),
             median("depth_m"),
             median("width_cm"),
             median("height_cm"),
