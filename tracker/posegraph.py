@@ -31,6 +31,8 @@ __all__ = ["Alignment", "align_poses"]
 
 FloatArray = NDArray[np.float64]
 
+_BLOCK = 16384  # frames whose aligned poses are made at once
+
 _GRID = np.array([[u, v] for v in (0.0, 0.5, 1.0) for u in (0.0, 0.5, 1.0)])  # of the unit square
 
 
@@ -135,12 +137,17 @@ def align_poses(
             break
         dropped.append(active.pop(worst))
     mats = np.stack([_correction_matrix(corr[j], origin[j], scale) for j in range(len(nodes))])
-    # between two nodes the corrections are interpolated
-    nxt = np.minimum(node_of + 1, len(nodes) - 1)
-    span = (nodes[nxt] - nodes[node_of]).astype(np.float64)
-    a = np.where(span > 0, (np.arange(n) - nodes[node_of]) / np.where(span > 0, span, 1.0), 0.0)
-    d = (1 - a)[:, None, None] * mats[node_of] + a[:, None, None] * mats[nxt]
-    aligned = np.einsum("nab,nbc->nac", d, chained)
+    # between two nodes the corrections are interpolated, a block of frames at a time (all at once, an
+    # hour of frames would gather five (N, 3, 3) arrays: 40 MB for a moment)
+    aligned = np.empty_like(chained)
+    for lo in range(0, n, _BLOCK):
+        at = node_of[lo : lo + _BLOCK]
+        nxt = np.minimum(at + 1, len(nodes) - 1)
+        span = (nodes[nxt] - nodes[at]).astype(np.float64)
+        frames = np.arange(lo, lo + len(at))
+        a = np.where(span > 0, (frames - nodes[at]) / np.where(span > 0, span, 1.0), 0.0)
+        d = (1 - a)[:, None, None] * mats[at] + a[:, None, None] * mats[nxt]
+        aligned[lo : lo + len(at)] = np.einsum("nab,nbc->nac", d, chained[lo : lo + len(at)])
     return Alignment(aligned, len(active), sorted(dropped), residual.tolist(), time.perf_counter() - t0)
 
 

@@ -123,6 +123,8 @@ def _tracks_column(tracks: pa.Table, name: str, kind: pa.DataType) -> pa.Chunked
     column = tracks.column(name)
     if pa.types.is_floating(column.type) and pa.types.is_floating(kind):
         return column  # no float64 copy of every float32 column here
+    if pa.types.is_dictionary(column.type) and column.type.value_type == kind:
+        return column  # dictionary-encoded strings (CountedBoxes): read as they are, not decoded
     return _cast(column, name, kind, TracksTableError)
 
 

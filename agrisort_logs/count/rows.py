@@ -261,6 +261,23 @@ class RowTimeline:
         idx = np.searchsorted(self._starts, t, side="right") - 1
         return list(self._lookup[idx].tolist())
 
+    def row_codes(self, stamps_ns: ArrayLike) -> tuple[NDArray[np.int32], list[str]]:
+        """The row at each stamp as a code into a list of row ids (-1 where unassigned).
+
+        What :meth:`row_at` gives, without a Python string per stamp.
+
+        Args:
+            stamps_ns: Stamps in nanoseconds, any order.
+
+        Returns:
+            One code per stamp, and the row ids the codes index.
+        """
+        names = self.row_ids
+        code_of = {name: i for i, name in enumerate(names)}
+        lookup = np.array([-1 if r is None else code_of[r] for r in self._lookup.tolist()], np.int32)
+        t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+        return lookup[np.searchsorted(self._starts, t, side="right") - 1], names
+
     def __repr__(self) -> str:
         return f"RowTimeline({self.change_points!r})"
 

@@ -25,6 +25,8 @@ from agrisort_logs.count.yields import yield_table
 
 __all__ = ["CountedBoxes", "WalkCount", "count_walk", "counted_boxes", "place_boxes"]
 
+_ENCODED = ("image_topic", "state")  # the counted boxes' string columns that repeat a few values
+
 
 @dataclass(frozen=True)
 class WalkCount:
@@ -44,7 +46,9 @@ class CountedBoxes:
 
     Only the matched boxes and the columns :func:`count_walk` uses are kept (about half the table), so
     ``process`` gathers them from the batches it writes to tracks.parquet instead of reading the file back:
-    the same rows, never the coasting ones or the other columns.
+    the same rows, never the coasting ones or the other columns. The image topic and the state are kept
+    dictionary-encoded (4 bytes a box, not the topic's name and "matched" again on every box: 41 bytes a
+    box less, 20 MB an hour of recording); counting reads them as they are.
 
     Args:
         schema: The tracks table's schema.
@@ -53,7 +57,15 @@ class CountedBoxes:
     def __init__(self, schema: pa.Schema) -> None:
         self.columns = [c for c in schema.names if c in COUNTED_COLUMNS]
         """The columns kept: those of the schema that counting reads."""
-        self._schema = pa.schema([schema.field(c) for c in self.columns])
+        self._encoded = [
+            c for c in _ENCODED if c in self.columns and pa.types.is_string(schema.field(c).type)
+        ]
+        self._schema = pa.schema(
+            [
+                pa.field(c, pa.dictionary(pa.int32(), pa.string())) if c in self._encoded else schema.field(c)
+                for c in self.columns
+            ]
+        )
         self._batches: list[pa.RecordBatch] = []
 
     def add(self, batch: pa.RecordBatch) -> None:
@@ -61,6 +73,9 @@ class CountedBoxes:
         b = batch.select(self.columns)
         if "state" in self.columns:
             b = b.filter(pc.equal(b.column("state"), "matched"))
+        for name in self._encoded:
+            i = b.schema.get_field_index(name)
+            b = b.set_column(i, self._schema.field(name), pc.dictionary_encode(b.column(i)))
         self._batches.append(b)
 
     def table(self) -> pa.Table:
@@ -88,11 +103,13 @@ def counted_boxes(path: Path) -> pa.Table:
 def place_boxes(tracks: pa.Table, timeline: RowTimeline, gnss: GnssTrack | None) -> pa.Table:
     """Give every box of a tracks table its row and the robot's position.
 
-    Adds ``row_id`` (``timeline`` at the box's stamp) and ``latitude``, ``longitude`` (``gnss`` at its
-    stamp; null without GNSS, or where the fixes do not reach).
+    Adds ``row_id`` (``timeline`` at the box's stamp, dictionary-encoded) and ``latitude``,
+    ``longitude`` (``gnss`` at its stamp; null without GNSS, or where the fixes do not reach).
     """
     stamps = tracks.column("stamp_ns").to_numpy(zero_copy_only=False).astype(np.int64)
-    out = tracks.append_column("row_id", pa.array(timeline.row_at(stamps), pa.string()))
+    codes, names = timeline.row_codes(stamps)  # dictionary-encoded: not a Python string per box
+    row_id = pa.DictionaryArray.from_arrays(pa.array(codes, mask=codes < 0), pa.array(names, pa.string()))
+    out = tracks.append_column("row_id", row_id)
     if gnss is not None and len(gnss):
         lat, lon = gnss.at(stamps)
     else:

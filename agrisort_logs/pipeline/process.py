@@ -271,6 +271,7 @@ class _Run:
             cam.end()
             if cam.tracker.closures:  # one consistent row frame for the stitching and the row positions
                 cam.alignment = cam.row.align(cam.tracker.closures, self.opts.config.align_linear_prior)
+                release_freed_memory()  # the solve's arrays (about 50 MB for a moment)
             cam.stitched = cam.held.stitch(self.opts.config)
             release_freed_memory()
             t1 = time.perf_counter()

@@ -364,7 +364,9 @@ def test_counted_boxes_are_the_matched_rows_in_order_and_count_the_same(
     assert read.column_names == [c for c in schema.names if c not in ("recording", "class_id")]
     assert set(read.column("state").to_pylist()) == {"matched"}
     expected = whole.filter(pa.compute.equal(whole.column("state"), "matched")).select(read.column_names)
-    assert read.equals(expected)
+    for name in ("image_topic", "state"):  # kept dictionary-encoded: 4 bytes a box
+        assert pa.types.is_dictionary(read.schema.field(name).type)
+    assert read.cast(expected.schema).equals(expected)
     timeline = RowTimeline([0, 1_000_000_000 + 60 * 100_000_000], ["row-1", "row-2"])  # a change mid-walk
     counted = count_walk(read, recording="rec", timeline=timeline)
     assert counted.bunches.equals(count_walk(whole, recording="rec", timeline=timeline).bunches)

@@ -7,6 +7,7 @@ as well as the true ones do. Re-registration by the remembered bunches alone can
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import replace
 
 import cv2
@@ -116,7 +117,7 @@ def test_the_paper_preset_keeps_no_keyframes() -> None:
     assert AgriSORT(TrackerConfig.preset("paper")).loops is None
 
 
-def test_a_long_walk_is_solved_on_every_stride_th_frame() -> None:
+def test_a_long_walk_is_solved_on_every_stride_th_frame(monkeypatch: pytest.MonkeyPatch) -> None:
     """3000 frames on 300 nodes: out 1500 frames, back 1500, 0.05 px of drift a frame on the way back;
     closures every 100 frames of the way back; the frames between nodes take interpolated corrections."""
     n = 3000
@@ -133,6 +134,10 @@ def test_a_long_walk_is_solved_on_every_stride_th_frame() -> None:
         return max(abs((p[0, 2] - poses[2999 - t][0, 2]) - (x[t] - x[2999 - t])) for t, p in enumerate(poses))
 
     assert loop_error(chained) > 70.0 and loop_error(out.poses) < 6.0  # the turn itself has no closure
+    # the interpolated poses are made a block of frames at a time: blocks that cut node spans give the same
+    monkeypatch.setattr(importlib.import_module("tracker.posegraph"), "_BLOCK", 7)
+    small = align_poses(chained, closures, [(W, H)] * n, max_nodes=300)
+    np.testing.assert_array_equal(small.poses, out.poses)
 
 
 class _CopyingStore:
