@@ -205,11 +205,17 @@ class HeldTracks:
         ), order
 
     def close(self) -> None:
-        """Close and remove the spool."""
+        """Close and remove the spool, and let the held boxes go.
+
+        The replay is over; counting, which comes next, peaks with the recording's length too.
+        """
         if self._fh is not None:
             self._fh.close()
             self._fh = None
         self.spool.unlink(missing_ok=True)
+        self._frames, self._ids, self._boxes, self._reach = array("q"), array("q"), array("f"), array("q")
+        self._matched = np.zeros(0, np.int64)
+        self._end = []
 
 
 def _mapped(ids: NDArray[np.int64], final: dict[int, int]) -> NDArray[np.int64]:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from agrisort_logs.count import HeldTracks
 from agrisort_logs.detect import (
@@ -160,6 +162,17 @@ class CameraRun:
         """
         if self.held is not None:
             self.held.end(self.tracker.finish())
+
+    def release_row(self) -> None:
+        """Let the row frame go once the held frames are written (88 bytes a frame).
+
+        The alignment keeps only what the summary reports.
+        """
+        self.row = RowFrame()
+        if self.held is not None:
+            self.held.row = self.row
+        if self.alignment is not None:
+            self.alignment = replace(self.alignment, poses=np.zeros((0, 3, 3)))
 
     def finish(self, path: Path) -> CameraSummary:
         """The camera's summary, with the tracker's and the source's counts; warns about the pairing."""

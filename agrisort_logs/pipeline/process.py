@@ -19,7 +19,7 @@ from agrisort_logs import __version__
 from agrisort_logs.count import CountedBoxes, HeldFrame, HeldTracks, Intrinsics, count_walk, write_table
 from agrisort_logs.count.sightings import CAMERA_SIDES, CameraSide
 from agrisort_logs.detect import DEFAULT_TOLERANCE_NS, Detections, Frame, ModelOptions
-from agrisort_logs.errors import FrameError, MessageError, OutputError, UsageError
+from agrisort_logs.errors import FrameError, MessageError, OutputError
 from agrisort_logs.pipeline.camera import CameraRun, Cameras
 from agrisort_logs.pipeline.detecting import ModelStage, open_model
 from agrisort_logs.pipeline.memory import release_freed_memory
@@ -29,6 +29,7 @@ from agrisort_logs.recording import MessageDecoder, RawMessage, Recording, open_
 from agrisort_logs.recording.images import DecodedFrame, image_message
 from agrisort_logs.rosmsgs import make_typestore
 from agrisort_logs.write import CameraSummary, ProcessSummary, RunOutputs, write_summary
+from agrisort_logs.write.outputs import refuse_inside
 from agrisort_logs.write.tables import TRACKS_SCHEMA
 from tracker import TrackerConfig
 
@@ -282,6 +283,7 @@ class _Run:
                     cam.info.topic, h.frame_index, h.stamp_ns, h.tracks, h.earlier, cam.row, h.sizes
                 )
             cam.held.close()
+            cam.release_row()
             self.timings["write"] += time.perf_counter() - t1
 
     def _count(self, summary: ProcessSummary) -> None:
@@ -347,16 +349,6 @@ class _Run:
         )
 
 
-def _check_outside(rec: Recording, out_dir: Path) -> None:
-    """Refuse outputs inside a bag folder: the input is never changed."""
-    folder = Path(rec.path).resolve()
-    if folder.is_dir() and out_dir.resolve().is_relative_to(folder):
-        raise UsageError(
-            f"{out_dir}: is inside the bag folder {rec.path}; choose an --out outside it, "
-            "so that the recording stays as it was"
-        )
-
-
 def _progress(enabled: bool, total: int, name: str) -> Any:
     if not enabled:
         return None
@@ -400,7 +392,7 @@ def process_recording(
     with open_recording(path) as rec:
         name = name or recording_stem(Path(rec.path).resolve()) or "recording"
         out_dir = Path(out) / name
-        _check_outside(rec, out_dir)
+        refuse_inside(rec, out_dir)
         summary = _Run(rec, opts, out_dir, name, name_reason).run()
     if summary.truncated:
         log.warning(

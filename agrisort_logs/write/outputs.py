@@ -20,7 +20,7 @@ import numpy as np
 from rosbags.typesys.store import Typestore
 
 from agrisort_logs.detect.base import Detections
-from agrisort_logs.errors import OutputError
+from agrisort_logs.errors import OutputError, UsageError
 from agrisort_logs.files import make_temp_folder
 from agrisort_logs.recording import Recording, recording_stem
 from agrisort_logs.rosmsgs import (
@@ -37,7 +37,7 @@ from agrisort_logs.write.foxglove import LAYOUT_FILE, write_foxglove_layout
 from agrisort_logs.write.tables import TrackTables
 from tracker import Tracks
 
-__all__ = ["OUTPUT_FILES", "CameraTopics", "RunOutputs", "remove_stale"]
+__all__ = ["OUTPUT_FILES", "CameraTopics", "RunOutputs", "refuse_inside", "remove_stale"]
 
 OUTPUT_FILES = frozenset(
     {
@@ -338,4 +338,18 @@ def _check_replaceable(final: Path) -> None:
         raise OutputError(
             f"{final}: holds files that are not outputs of this tool ({', '.join(others[:3])}); "
             "move them or choose another --out, so that nothing of yours is replaced"
+        )
+
+
+def refuse_inside(rec: Recording, out_dir: Path) -> None:
+    """Refuse outputs inside a bag folder: the input is never changed.
+
+    Raises:
+        UsageError: ``out_dir`` is inside the recording's folder.
+    """
+    folder = Path(rec.path).resolve()
+    if folder.is_dir() and out_dir.resolve().is_relative_to(folder):
+        raise UsageError(
+            f"{out_dir}: is inside the bag folder {rec.path}; choose an --out outside it, "
+            "so that the recording stays as it was"
         )
