@@ -7,6 +7,7 @@ global alignment (:mod:`tracker.posegraph`) keep it one consistent map.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +20,7 @@ from tracker.posegraph import Alignment, align_poses
 __all__ = ["RowFrame"]
 
 FloatArray = NDArray[np.float64]
+AnyFloats = NDArray[np.floating[Any]]  # float32 boxes too
 
 
 _TO_ROW_CHUNK = 16384
@@ -104,24 +106,22 @@ class RowFrame:
         return [m.copy() for m in self._to_row]
 
     def at_border(
-        self, frame: int | NDArray[np.int64], boxes: FloatArray, margin: float = 2.0
+        self, frame: int | NDArray[np.int64], boxes: AnyFloats, margin: float = 2.0
     ) -> NDArray[np.bool_]:
         """Whether each box [x1, y1, x2, y2] of its 0-based ``frame`` touches the image border (is cut)."""
-        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        b = np.asarray(boxes).reshape(-1, 4)  # float32 as it is: its values compare exactly
+        if not np.issubdtype(b.dtype, np.floating):
+            b = b.astype(np.float64)
         if not len(b):
             return np.zeros(0, bool)
         f = np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))
         size = self._sizes[f]
-        return (
-            (b[:, 0] <= margin)
-            | (b[:, 1] <= margin)
-            | (b[:, 2] >= size[:, 0] - margin)
-            | (b[:, 3] >= size[:, 1] - margin)
-        )
+        m = np.float64(margin)  # compared in float64 whatever the boxes' type
+        return (b[:, 0] <= m) | (b[:, 1] <= m) | (b[:, 2] >= size[:, 0] - m) | (b[:, 3] >= size[:, 1] - m)
 
-    def to_row(self, frame: int | NDArray[np.int64], boxes: FloatArray) -> FloatArray:
+    def to_row(self, frame: int | NDArray[np.int64], boxes: AnyFloats) -> FloatArray:
         """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
-        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        b = np.asarray(boxes).reshape(-1, 4)  # float32 boxes are widened a chunk at a time
         f = np.asarray(frame, dtype=np.int64)
         if f.ndim == 1 and len(b) > _TO_ROW_CHUNK:  # a whole walk's boxes: a chunk at a time
             parts = [
@@ -129,6 +129,7 @@ class RowFrame:
                 for i in range(0, len(b), _TO_ROW_CHUNK)
             ]
             return np.concatenate(parts)
+        b = np.asarray(b, dtype=np.float64)
         if f.ndim == 0:
             a = np.broadcast_to(self._to_row[int(f)], (len(b), 3, 3))
         else:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,7 @@ from tracker.rowframe import RowFrame
 __all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
 
 FloatArray = NDArray[np.float64]
+AnyFloats = NDArray[np.floating[Any]]  # float32 boxes too
 
 
 @dataclass(frozen=True)
@@ -72,7 +74,7 @@ class _Tracklet:
 
 
 def _tracklets(
-    frames: NDArray[np.int64], ids: NDArray[np.int64], boxes: FloatArray, row: RowFrame
+    frames: NDArray[np.int64], ids: NDArray[np.int64], boxes: AnyFloats, row: RowFrame
 ) -> list[_Tracklet]:
     out = []
     positions = row.to_row(frames, boxes) if len(frames) else np.zeros((0, 4))
@@ -222,7 +224,7 @@ def _assign(src: NDArray[np.intp], dst: NDArray[np.intp], dist: FloatArray) -> l
 def stitch(
     frames: NDArray[np.int64],
     ids: NDArray[np.int64],
-    boxes: FloatArray,
+    boxes: AnyFloats,
     row: RowFrame,
     max_distance: float = 1.0,
     max_size_ratio: float = 2.0,
@@ -252,7 +254,9 @@ def stitch(
     """
     frames = np.asarray(frames, dtype=np.int64).reshape(-1)
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    boxes = np.asarray(boxes).reshape(-1, 4)  # float32 stays (the row frame widens it a chunk at a time)
+    if not np.issubdtype(boxes.dtype, np.floating):
+        boxes = boxes.astype(np.float64)
     if not len(frames) == len(ids) == len(boxes):
         raise InputError("frames, ids and boxes must have one entry per box")
     if len(frames) and (frames.min() < 0 or frames.max() >= len(row)):

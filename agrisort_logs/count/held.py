@@ -121,7 +121,7 @@ class HeldTracks:
         """
         frames = np.frombuffer(self._frames, np.int64)  # empty arrays give empty (0,) views
         ids = np.frombuffer(self._ids, np.int64)
-        boxes = np.frombuffer(self._boxes, np.float32).reshape(-1, 4).astype(np.float64)
+        boxes = np.frombuffer(self._boxes, np.float32).reshape(-1, 4)  # widened by the row frame, in chunks
         if not config.offline_stitch:
             n = len(np.unique(ids))
             self._matched = np.unique(frames * _KEY + ids)

@@ -230,3 +230,22 @@ def test_a_walk_of_boxes_is_placed_a_chunk_at_a_time_as_at_once(monkeypatch: pyt
     whole = row.to_row(frames, boxes)
     monkeypatch.setattr(module, "_TO_ROW_CHUNK", 777)
     assert np.array_equal(row.to_row(frames, boxes), whole)
+
+
+@pytest.mark.parametrize("boxes", [pytest.param(c.values[0], id=c.id) for c in CASES + BORDER_CASES])
+def test_float32_boxes_stitch_as_their_float64_values(
+    boxes: list[tuple[int, int, list[float]]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """process holds its boxes as float32 and the row frame widens them a chunk at a time: the same ids,
+    positions and border tests as the float64 values of those boxes."""
+    import importlib
+
+    row = _pan(80, DX, (WIDTH, 480))
+    frames = np.array([b[0] for b in boxes])
+    ids = np.array([b[1] for b in boxes])
+    small = np.array([b[2] for b in boxes], np.float32) + np.float32(0.3)  # not whole pixels
+    wide = small.astype(np.float64)
+    monkeypatch.setattr(importlib.import_module("tracker.rowframe"), "_TO_ROW_CHUNK", 5)
+    assert np.array_equal(row.to_row(frames, small), row.to_row(frames, wide))
+    assert np.array_equal(row.at_border(frames, small), row.at_border(frames, wide))
+    assert stitch(frames, ids, small, row).final_id == stitch(frames, ids, wide, row).final_id
