@@ -17,7 +17,7 @@ from tracker.errors import InputError
 from tracker.growing import with_room
 from tracker.posegraph import Alignment, align_poses
 
-__all__ = ["RowFrame"]
+__all__ = ["AnyFloats", "RowFrame", "float_boxes"]
 
 FloatArray = NDArray[np.float64]
 AnyFloats = NDArray[np.floating[Any]]  # float32 boxes too
@@ -25,6 +25,15 @@ AnyFloats = NDArray[np.floating[Any]]  # float32 boxes too
 
 _TO_ROW_CHUNK = 16384
 """Boxes placed at once by :meth:`RowFrame.to_row` (each box's 3x3 transform is gathered: 72 bytes a box)."""
+
+
+def float_boxes(boxes: AnyFloats) -> AnyFloats:
+    """Boxes as an (N, 4) float array.
+
+    Float32 ones stay as they are (widened where they are used, a chunk at a time); others become float64.
+    """
+    b = np.asarray(boxes).reshape(-1, 4)
+    return b if np.issubdtype(b.dtype, np.floating) else b.astype(np.float64)
 
 
 class RowFrame:
@@ -109,9 +118,7 @@ class RowFrame:
         self, frame: int | NDArray[np.int64], boxes: AnyFloats, margin: float = 2.0
     ) -> NDArray[np.bool_]:
         """Whether each box [x1, y1, x2, y2] of its 0-based ``frame`` touches the image border (is cut)."""
-        b = np.asarray(boxes).reshape(-1, 4)  # float32 as it is: its values compare exactly
-        if not np.issubdtype(b.dtype, np.floating):
-            b = b.astype(np.float64)
+        b = float_boxes(boxes)  # float32 as it is: its values compare exactly with float64 ones
         if not len(b):
             return np.zeros(0, bool)
         f = np.broadcast_to(np.asarray(frame, dtype=np.int64), (len(b),))
@@ -121,7 +128,7 @@ class RowFrame:
 
     def to_row(self, frame: int | NDArray[np.int64], boxes: AnyFloats) -> FloatArray:
         """Boxes [x1, y1, x2, y2] of 0-based ``frame`` (one, or one per box) as row-frame [xc, yc, w, h]."""
-        b = np.asarray(boxes).reshape(-1, 4)  # float32 boxes are widened a chunk at a time
+        b = float_boxes(boxes)  # float32 boxes are widened a chunk at a time
         f = np.asarray(frame, dtype=np.int64)
         if f.ndim == 1 and len(b) > _TO_ROW_CHUNK:  # a whole walk's boxes: a chunk at a time
             parts = [

@@ -12,19 +12,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tracker.errors import InputError
 from tracker.lsap import linear_sum_assignment
-from tracker.rowframe import RowFrame
+from tracker.rowframe import AnyFloats, RowFrame, float_boxes
 
 __all__ = ["Merge", "RowFrame", "StitchResult", "stitch"]
 
 FloatArray = NDArray[np.float64]
-AnyFloats = NDArray[np.floating[Any]]  # float32 boxes too
 
 
 @dataclass(frozen=True)
@@ -254,9 +252,7 @@ def stitch(
     """
     frames = np.asarray(frames, dtype=np.int64).reshape(-1)
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-    boxes = np.asarray(boxes).reshape(-1, 4)  # float32 stays (the row frame widens it a chunk at a time)
-    if not np.issubdtype(boxes.dtype, np.floating):
-        boxes = boxes.astype(np.float64)
+    boxes = float_boxes(boxes)  # float32 stays: the row frame widens it a chunk at a time
     if not len(frames) == len(ids) == len(boxes):
         raise InputError("frames, ids and boxes must have one entry per box")
     if len(frames) and (frames.min() < 0 or frames.max() >= len(row)):

@@ -49,6 +49,8 @@ def distinct_per_group(g: IntArray, values: IntArray, n: int) -> IntArray:
     One int64 key a box is sorted, not (group, value) pairs as rows: a fraction of the memory on an
     hour's boxes.
     """
+    if not len(values):
+        return np.zeros(n, np.int64)
     low = int(values.min())
     span = int(values.max()) - low + 1
     if n * span >= 2**62:  # the keys would overflow: pairs as rows

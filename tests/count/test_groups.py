@@ -13,6 +13,7 @@ CASES = {
     "negative-values": ([0, 1, 1, 2], [-7, -7, 2, -1], 3),
     "a-group-without-boxes": ([0, 0, 2], [1, 2, 1], 3),
     "keys-would-overflow": ([0, 1, 1, 1], [0, 2**61, 0, 2**61], 4),
+    "no-boxes": ([], [], 2),
 }
 
 
