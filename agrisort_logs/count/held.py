@@ -205,7 +205,7 @@ class HeldTracks:
         ), order
 
     def close(self) -> None:
-        """Close and remove the spool, and let the held boxes go.
+        """Close and remove the spool, and let the held boxes and the row frame go.
 
         The replay is over; counting, which comes next, peaks with the recording's length too.
         """
@@ -216,6 +216,7 @@ class HeldTracks:
         self._frames, self._ids, self._boxes, self._reach = array("q"), array("q"), array("f"), array("q")
         self._matched = np.zeros(0, np.int64)
         self._end = []
+        self.row = RowFrame()  # the caller's row frame is not held here past the replay either
 
 
 def _mapped(ids: NDArray[np.int64], final: dict[int, int]) -> NDArray[np.int64]:

@@ -257,9 +257,12 @@ class RowTimeline:
         Returns:
             One row id or ``None`` per stamp.
         """
+        return list(self._lookup[self._entry_at(stamps_ns)].tolist())
+
+    def _entry_at(self, stamps_ns: ArrayLike) -> NDArray[np.intp]:
+        """Each stamp's index into ``_lookup`` (-1, before the first change point: its unassigned end)."""
         t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-        idx = np.searchsorted(self._starts, t, side="right") - 1
-        return list(self._lookup[idx].tolist())
+        return np.searchsorted(self._starts, t, side="right") - 1
 
     def row_codes(self, stamps_ns: ArrayLike) -> tuple[NDArray[np.int32], list[str]]:
         """The row at each stamp as a code into a list of row ids (-1 where unassigned).
@@ -275,8 +278,7 @@ class RowTimeline:
         names = self.row_ids
         code_of = {name: i for i, name in enumerate(names)}
         lookup = np.array([-1 if r is None else code_of[r] for r in self._lookup.tolist()], np.int32)
-        t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-        return lookup[np.searchsorted(self._starts, t, side="right") - 1], names
+        return lookup[self._entry_at(stamps_ns)], names
 
     def __repr__(self) -> str:
         return f"RowTimeline({self.change_points!r})"

@@ -168,9 +168,7 @@ class CameraRun:
 
         The alignment keeps only what the summary reports.
         """
-        self.row = RowFrame()
-        if self.held is not None:
-            self.held.row = self.row
+        self.row = RowFrame()  # the held tracks let theirs go when closed
         if self.alignment is not None:
             self.alignment = replace(self.alignment, poses=np.zeros((0, 3, 3)))
 

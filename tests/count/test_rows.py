@@ -133,6 +133,8 @@ def test_from_csv_ranges(tmp_path: Path, recording: str | Path) -> None:
     stamps += [T0 + 20 * minute - 1, T0 + 20 * minute, T0 + 10**6 * minute]
     assert tl.row_at(stamps) == [None, "R1", "R1", "R2", "R2", None, None, "7", "7"]
     assert tl.row_ids == ["R1", "R2", "7"]
+    codes, names = tl.row_codes(stamps)  # the same rows as codes (counting's form: no string per box)
+    assert [names[c] if c >= 0 else None for c in codes.tolist()] == tl.row_at(stamps)
 
 
 def test_from_csv_bom_and_spaces(tmp_path: Path) -> None:
